@@ -1,0 +1,1 @@
+"""Newton environments and their configs; tasks are looked up through ``registry``."""

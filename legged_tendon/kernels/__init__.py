@@ -1,0 +1,19 @@
+"""The actuator chain as Warp kernels, each beside its NumPy reference (``*_ref`` modules).
+
+Public API:
+    Transmission            motor <-> joint torques / positions / velocities (A = diag(k) J_m2j)
+    ErrorModel              e1, e2, dtau_e, dtau (tendon elasticity + motor attenuation)
+    joint_torque_bound      tau_j,safe in modes paper / power_conserving / dc_motor / static
+    motor_torque_bound      joint bound box -> motor-space bound (abs or inscribed)
+    clip_and_penalty        clip the motor command, soft-limit penalty per env
+    bound_metrics           over-the-bound flag and instantaneous joint power
+    ActuatorChain           all of the above fused in one launch (used inside env.step)
+"""
+
+from legged_tendon.kernels.chain import ActuatorChain, ChainConfig
+from legged_tendon.kernels.error_model import ErrorModel
+from legged_tendon.kernels.torque_bound import bound_metrics, clip_and_penalty, joint_torque_bound, motor_torque_bound
+from legged_tendon.kernels.transmission import Transmission
+
+__all__ = ["ActuatorChain", "ChainConfig", "ErrorModel", "Transmission", "bound_metrics", "clip_and_penalty",
+           "joint_torque_bound", "motor_torque_bound"]

@@ -1,0 +1,50 @@
+"""Command-line arguments shared by train.py and play.py (legged_gym's flags)."""
+
+from __future__ import annotations
+
+import argparse
+import warnings
+
+import torch
+
+from legged_tendon.envs.registry import task_names
+
+CPU_DEFAULT_ENVS = 64
+
+
+def base_parser(description: str) -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=description)
+    ap.add_argument("--task", default="biped_jump", help=f"registered task ({', '.join(task_names())})")
+    ap.add_argument("--num_envs", type=int, default=None, help="number of parallel environments")
+    ap.add_argument("--seed", type=int, default=None, help="random seed (default: the train config's)")
+    ap.add_argument("--max_iterations", type=int, default=None, help="PPO iterations")
+    ap.add_argument("--device", default=None, help="cuda:0 / cpu (default: CUDA if available)")
+    ap.add_argument("--headless", action="store_true", help="no viewer (always true: Newton viewer not used)")
+    ap.add_argument("--resume", action="store_true", help="resume from a checkpoint")
+    ap.add_argument("--load_run", default=None, help="run folder name to resume/play (default: newest)")
+    ap.add_argument("--checkpoint", type=int, default=None, help="checkpoint iteration (default: latest)")
+    ap.add_argument("--experiment_name", default=None, help="logs/<experiment_name>/ (default: the task's)")
+    ap.add_argument("--run_name", default=None, help="suffix of the run folder")
+    return ap
+
+
+def check_args(ap: argparse.ArgumentParser, args: argparse.Namespace) -> argparse.Namespace:
+    """Validate arguments (exits with a one-line error) and pick the device."""
+    if args.task not in task_names():
+        ap.error(f"--task: unknown task {args.task!r} (registered: {', '.join(task_names())})")
+    for name in ("num_envs", "max_iterations"):
+        v = getattr(args, name)
+        if v is not None and v < 1:
+            ap.error(f"--{name} must be >= 1, got {v}")
+    if args.device is None:
+        args.device = "cuda:0" if torch.cuda.is_available() else "cpu"
+        if args.device == "cpu":
+            warnings.warn("no CUDA device: running on the CPU with few environments (slow; use a GPU for real training)",
+                          stacklevel=2)
+            if args.num_envs is None:
+                args.num_envs = CPU_DEFAULT_ENVS
+    elif args.device != "cpu" and not args.device.startswith("cuda"):
+        ap.error(f"--device must be 'cpu' or 'cuda[:N]', got {args.device!r}")
+    elif args.device.startswith("cuda") and not torch.cuda.is_available():
+        ap.error(f"--device {args.device}: CUDA is not available on this machine")
+    return args
