@@ -29,6 +29,7 @@ from legged_tendon.envs.base.math_utils import quat_rotate_inverse, quat_to_roll
 from legged_tendon.envs.base.observations import BaseObservations
 from legged_tendon.envs.base.rewards import BaseRewards
 from legged_tendon.kernels.chain import ActuatorChain, ChainConfig
+from legged_tendon.sim.device import share_stream_with_torch
 from legged_tendon.sim.world import RobotWorlds, SimSettings
 
 try:  # rsl-rl-lib's abstract VecEnv (attributes documented there)
@@ -50,6 +51,7 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         self.cfg = cfg
         self.device = device
         self.wp_device = wp.get_device(device)
+        share_stream_with_torch(device)
         self.generator = torch.Generator(device=device)
         self.generator.manual_seed(int(seed))
         self.rng = np.random.default_rng(int(seed))

@@ -18,7 +18,7 @@ class BipedJumpCfg(LeggedRobotCfg):
         stance_fraction = 0.6     # share of the cycle meant for ground contact
         crouch_depth = 0.05       # m below standing height at mid-stance
         apex_gain = 0.22          # m above standing height at mid-flight (target)
-        height_sigma = 0.06       # m, width of the height-tracking kernel
+        height_sigma = 0.10       # m, width of the height-tracking kernel
         impact_force = 280.0      # N per foot (about m*g) above which landing force is penalised
 
     class rewards(LeggedRobotCfg.rewards):
@@ -29,10 +29,11 @@ class BipedJumpCfg(LeggedRobotCfg):
             dof_pos_limits = -10.0
             feet_stance = -2.0
             feet_swing = -2.0
-            torque_limits = -0.05
+            torque_limits = -0.01
             # what clean jumps need on top
             height_tracking = 6.0
-            orientation = -10.0
+            alive = 2.0
+            orientation = -5.0
             ang_vel_xy = -0.05
             lin_vel_xy = -1.0
             action_rate = -0.01
@@ -53,6 +54,11 @@ class BipedJumpCfgPPO(LeggedRobotCfgPPO):
     class runner(LeggedRobotCfgPPO.runner):
         experiment_name = "biped_jump"
         max_iterations = 3000     # paper Sec. 2.4.3
+        save_interval = 50
+
+    class actor(LeggedRobotCfgPPO.actor):
+        class distribution_cfg(LeggedRobotCfgPPO.actor.distribution_cfg):
+            init_std = 0.5
 
 
 class BipedJumpStaticCfg(BipedJumpCfg):

@@ -1,0 +1,85 @@
+"""Play a trained policy: metrics, policy export, rollout logs and a USD animation."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import torch
+
+from legged_tendon.envs.base.config import resolve
+from legged_tendon.envs.registry import get_task
+from legged_tendon.measurements import write_log
+from legged_tendon.rl.export import check_onnx, export_policy
+from legged_tendon.rl.metrics import format_metrics, jump_metrics
+from legged_tendon.rl.rollout import record
+from legged_tendon.rl.runner import Runner
+from legged_tendon.rl.runs import find_checkpoint, find_run, write_json_atomic
+
+
+def eval_overrides(num_envs: int, nominal: bool) -> dict:
+    """Evaluation settings: no observation noise, no pushes; ``nominal`` also disables model randomisation."""
+    o = {"env.num_envs": num_envs, "noise.add_noise": False, "domain_rand.push_robots": False}
+    if nominal:
+        for k in ("randomize_friction", "randomize_base_mass", "randomize_motor_strength", "randomize_lambda",
+                  "randomize_stiffness", "randomize_epsilon"):
+            o[f"domain_rand.{k}"] = False
+        o["domain_rand.action_delay_range"] = (0, 0)
+    return o
+
+
+def load_policy(task_name: str, run_dir: Path, ckpt: Path, env, device: str):
+    """Runner with the run's saved train config and the checkpoint loaded; returns (runner, policy)."""
+    train_cfg = json.loads((run_dir / "train_cfg.json").read_text())
+    runner = Runner(env, train_cfg, log_dir=None, device=device)
+    runner.load(str(ckpt), map_location=device)
+    return runner, runner.get_inference_policy(device)
+
+
+def play(args: argparse.Namespace) -> dict:
+    """Roll out, print metrics, export. Returns the metrics dict."""
+    task = get_task(args.task)
+    train_cfg = resolve(task.train_cfg)
+    experiment = args.experiment_name or train_cfg.runner.experiment_name
+    run_dir = find_run(experiment, args.load_run)
+    ckpt = find_checkpoint(run_dir, args.checkpoint)
+    num_envs = args.num_envs or (64 if args.device.startswith("cuda") else 16)
+    env_cfg = resolve(task.env_cfg, eval_overrides(num_envs, args.nominal))
+    env = task.env_class(env_cfg, device=args.device, seed=args.seed or 0)
+    runner, policy = load_policy(args.task, run_dir, ckpt, env, args.device)
+    steps = int(round(args.seconds / env.dt))
+    print(f"[play] {ckpt} on {num_envs} envs for {steps} steps ({args.seconds} s)")
+    ro = record(env, lambda obs: policy(obs), steps, record_bodies=not args.no_usd)
+    metrics = jump_metrics(ro)
+    print(format_metrics(metrics))
+    out = Path(args.export_dir) if args.export_dir else run_dir / "exported"
+    out.mkdir(parents=True, exist_ok=True)
+    paths = export_policy(runner, out)
+    obs_dim = int(env.get_observations()["policy"].shape[1])
+    metrics["onnx_max_abs_diff"] = check_onnx(paths["onnx"], paths["jit"], obs_dim)
+    print(f"[play] exported {paths['jit'].name}, {paths['onnx'].name} (onnx vs torch max |diff| "
+          f"{metrics['onnx_max_abs_diff']:.2e})")
+    for k in range(min(args.log_envs, num_envs)):
+        log = ro.log(k, env.robot.name, env.joint_names, task=args.task, policy=str(ckpt))
+        p = write_log(log, out / f"rollout_env{k}.{args.log_format}", overwrite=True)
+        print(f"[play] rollout log {p}")
+    if not args.no_usd:
+        from legged_tendon.utils.usd_animation import write_usd_animation
+
+        T = ro.body_q.shape[0]
+        p = write_usd_animation(env.worlds.model, ro.body_q.reshape(T, -1, 7), fps=1.0 / env.dt,
+                                path=out / "rollout.usda", num_worlds=1, overwrite=True)
+        print(f"[play] USD animation {p}")
+    write_json_atomic(out / "metrics.json", {"checkpoint": str(ckpt), "task": args.task, "num_envs": num_envs,
+                                             "seconds": args.seconds, "nominal": args.nominal, **metrics})
+    return metrics
+
+
+def add_play_args(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("--seconds", type=float, default=10.0, help="rollout length, s")
+    ap.add_argument("--nominal", action="store_true", help="disable model randomisation (nominal robot)")
+    ap.add_argument("--export_dir", default=None, help="where exports go (default: <run>/exported)")
+    ap.add_argument("--log_envs", type=int, default=1, help="write rollout logs for the first K envs")
+    ap.add_argument("--log_format", default="npz", choices=["npz", "csv", "h5", "parquet"])
+    ap.add_argument("--no_usd", action="store_true", help="skip the USD animation")

@@ -1,0 +1,34 @@
+"""Play a trained policy:  python legged_tendon/scripts/play.py --task=biped_jump [--load_run R] [--checkpoint I]
+
+Prints jump metrics, exports the policy (TorchScript + ONNX), the rollout as measurement logs and a
+USD animation into <run>/exported/.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+os.environ.setdefault("GIT_PYTHON_REFRESH", "quiet")
+os.environ.setdefault("MUJOCO_GL", "disable")
+
+
+def main(argv: list[str] | None = None) -> int:
+    from legged_tendon.rl.play import add_play_args, play
+    from legged_tendon.utils.cli import base_parser, check_args
+
+    ap = base_parser(__doc__.strip().splitlines()[0])
+    add_play_args(ap)
+    args = check_args(ap, ap.parse_args(argv))
+    if args.seconds <= 0:
+        ap.error(f"--seconds must be > 0, got {args.seconds}")
+    try:
+        play(args)
+    except FileNotFoundError as exc:
+        print(f"play.py: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
