@@ -1,0 +1,1 @@
+"""Helpers outside the simulation loop: USD animation export of rollouts (``usd_animation``)."""
