@@ -15,7 +15,7 @@ grep -E "Learning iteration|Mean reward|Mean episode length|Steps per second|rew
 python legged_tendon/scripts/play.py --task "$TASK" --load_run "$(basename "$RUN")" --num_envs 64 --seconds 10 \
   --no_usd --export_dir "$RUN/exported" > "$OUT/play_stdout.log" 2>&1; echo "play rc=$?"
 grep -A14 "^metric" "$OUT/play_stdout.log"
-ls "$RUN"/model_*.pt | sort -t_ -k2 -n | head -n -2 | xargs -r rm
+ls -v "$RUN"/model_*.pt | head -n -2 | xargs -r rm
 tar czf "$OUT/run_${TASK}_${TAG}.tgz" -C "$(dirname "$RUN")" "$(basename "$RUN")"
 gzip -f "$OUT/train_stdout.log"
 ls -la "$OUT"

@@ -58,6 +58,11 @@ class BipedJump(LeggedRobot):
         sig = float(self.cfg.jump.height_sigma)
         return torch.exp(-((self.base_pos[:, 2] - self.height_target) ** 2) / sig**2)
 
+    def _reward_jump_height(self) -> torch.Tensor:
+        """Base height above standing during the flight phase, m (capped at jump.apex_gain)."""
+        gain = (self.base_pos[:, 2] - self.base_init_height).clamp(0.0, float(self.cfg.jump.apex_gain))
+        return gain * (~self.stance_mask).float()
+
     def _reward_feet_stance(self) -> torch.Tensor:
         """Feet off the ground while the phase is stance (count)."""
         return (~self.foot_contact).float().sum(1) * self.stance_mask.float()

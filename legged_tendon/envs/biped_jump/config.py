@@ -32,7 +32,8 @@ class BipedJumpCfg(LeggedRobotCfg):
             torque_limits = -0.01
             # what clean jumps need on top
             height_tracking = 6.0
-            alive = 2.0
+            alive = 1.0
+            jump_height = 10.0
             orientation = -5.0
             ang_vel_xy = -0.05
             lin_vel_xy = -1.0
