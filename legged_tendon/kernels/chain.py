@@ -237,22 +237,40 @@ class ActuatorChain:
 
     def set_env_params(self, K: np.ndarray | None = None, lam: np.ndarray | None = None,
                        eps: np.ndarray | None = None, strength: np.ndarray | None = None) -> None:
-        """Overwrite per-env parameters (host arrays; call at set-up or reset, not inside step)."""
-        n = self.num_envs
-        Kn = np.full(n, self.params.K) if K is None else np.asarray(K, dtype=np.float64)
-        if Kn.shape != (n,) or np.any(Kn <= 0):
-            raise ValueError(f"K: expected ({n},) positive stiffnesses in N/m")
-        self.K.assign(Kn.astype(np.float32))
-        self.compliance.assign(self.nominal_compliance(Kn).astype(np.float32))
+        """Overwrite per-env parameters from host arrays; None keeps the current value (call at set-up or
+        reset, not inside step). K (N,) in N/m also sets the tendon compliance; lam, strength (N, D); eps (N,)."""
+        n, d = self.num_envs, self.D
+
+        def check(x: np.ndarray | None, name: str, shape: tuple[int, ...]) -> np.ndarray | None:
+            if x is None:
+                return None
+            a = np.asarray(x, dtype=np.float64)
+            if a.shape != shape or not np.all(np.isfinite(a)):
+                raise ValueError(f"{name}: expected finite values of shape {shape}, got shape {a.shape}")
+            return a
+
+        Kn = check(K, "K", (n,))
+        if Kn is None and not hasattr(self, "_K_host"):
+            Kn = np.full(n, self.params.K)
+        if Kn is not None:
+            if np.any(Kn <= 0):
+                raise ValueError("K: tendon stiffness must be > 0 N/m")
+            self._K_host = Kn
+            self.K.assign(Kn.astype(np.float32))
+            self.compliance.assign(self.nominal_compliance(Kn).astype(np.float32))
+        lam = check(lam, "lam", (n, d))
         if lam is not None:
-            lam = np.asarray(lam, dtype=np.float32)
-            if lam.shape != (n, self.D):
-                raise ValueError(f"lam: expected shape ({n}, {self.D}), got {lam.shape}")
-            self.lam.assign(lam if self.cfg.model == "coupled" else np.zeros_like(lam))
+            if np.any((lam < 0) | (lam >= 1)):
+                raise ValueError("lam: motor attenuation must be in [0, 1)")
+            self.lam.assign((lam if self.cfg.model == "coupled" else np.zeros_like(lam)).astype(np.float32))
+        eps = check(eps, "eps", (n,))
         if eps is not None:
-            self.eps.assign(np.asarray(eps, dtype=np.float32).reshape(n))
+            if np.any(eps <= 0):
+                raise ValueError("eps: must be > 0 rad/s")
+            self.eps.assign(eps.astype(np.float32))
+        strength = check(strength, "strength", (n, d))
         if strength is not None:
-            self.strength.assign(np.asarray(strength, dtype=np.float32).reshape(n, self.D))
+            self.strength.assign(strength.astype(np.float32))
 
     # ------------------------------------------------------------------ step
     def step(self, q: Any, qd: Any, actions: Any, joint_f: Any, m_meas: Any = None) -> None:

@@ -71,8 +71,9 @@ def apply_startup(env) -> None:
     env._residual = 1.0 if elastic == "residual" else 0.0
 
 
-def _uniform(env, lo: float, hi: float, *shape: int) -> torch.Tensor:
-    return lo + (hi - lo) * torch.rand(*shape, device=env.device, generator=env.generator)
+def _uniform(env, name: str, lo: float, hi: float) -> torch.Tensor:
+    """Uniform [lo, hi) numbers from the env's random pool slice ``name``."""
+    return lo + (hi - lo) * env.pool.u(name)
 
 
 def resample_on_reset(env, mask: torch.Tensor) -> None:
@@ -81,23 +82,23 @@ def resample_on_reset(env, mask: torch.Tensor) -> None:
     n, d = env.num_envs, env.num_dof
     m = mask[:, None]
     if dr.randomize_motor_strength:
-        s = _uniform(env, *dr.motor_strength_range, n, d)
+        s = _uniform(env, "dr_strength", *dr.motor_strength_range)
         env.chain_strength.copy_(torch.where(m, s, env.chain_strength))
     if dr.randomize_lambda and env.cfg.actuator.model == "coupled":
         lo, hi = env.actuator_params.lambda_range
-        lam = torch.where(env._tendon_mask, _uniform(env, lo, hi, n, d), env._lam_nominal)
+        lam = torch.where(env._tendon_mask, _uniform(env, "dr_lam", lo, hi), env._lam_nominal)
         env.chain_lam.copy_(torch.where(m, lam, env.chain_lam))
     if dr.randomize_stiffness:
-        K = env.actuator_params.K * _uniform(env, *dr.stiffness_scale_range, n)
+        K = env.actuator_params.K * _uniform(env, "dr_K", *dr.stiffness_scale_range)[:, 0]
         env.chain_K.copy_(torch.where(mask, K, env.chain_K))
         if env._elastic_on:
             r2 = env._r2.clamp(min=1e-12)
             comp = 1.0 / (env.chain_K[:, None] * r2) - env._residual / (env.actuator_params.K * r2)
             env.chain_compliance.copy_(torch.where(m & env._tendon_mask, comp, env.chain_compliance))
     if dr.randomize_epsilon:
-        env.chain_eps.copy_(torch.where(mask, _uniform(env, *dr.epsilon_range, n), env.chain_eps))
-    lo, hi = dr.action_delay_range
-    delay = torch.randint(int(lo), int(hi) + 1, (n,), device=env.device, generator=env.generator)
+        env.chain_eps.copy_(torch.where(mask, _uniform(env, "dr_eps", *dr.epsilon_range)[:, 0], env.chain_eps))
+    lo, hi = int(dr.action_delay_range[0]), int(dr.action_delay_range[1])
+    delay = (lo + torch.floor(env.pool.u("dr_delay")[:, 0] * (hi - lo + 1))).long().clamp(lo, hi)
     env.action_delay.copy_(torch.where(mask, delay, env.action_delay))
 
 
@@ -107,7 +108,7 @@ def push(env) -> None:
     if not dr.push_robots:
         return
     interval = max(int(round(dr.push_interval_s / env.dt)), 1)
-    if env.common_step_counter % interval != 0:
+    if env.common_step_counter == 0 or env.common_step_counter % interval != 0:
         return
     v = dr.max_push_vel_xy
-    env.joint_qd[:, :2] += _uniform(env, -v, v, env.num_envs, 2)
+    env.joint_qd[:, :2] += _uniform(env, "push", -v, v)

@@ -1,8 +1,9 @@
 """LeggedRobot: rsl-rl-lib 5.x VecEnv of N Newton worlds with the tendon actuator chain in the loop.
 
-step(actions):  clip -> action delay (per env) -> [graph: substeps x (actuator chain -> Newton step)
--> foot forces] -> state buffers -> pushes -> terminations -> rewards -> resets of done envs ->
-observations. Everything stays on the device; nothing in step() reads back to the host.
+step(actions):  random pool refresh -> pushes (every push interval) -> clip + action delay ->
+[Warp graph: substeps x (actuator chain -> Newton step) -> foot forces] -> [torch CUDA graph on CUDA:
+state buffers -> terminations -> rewards -> resets of done envs -> observations]. Everything stays on
+the device and every buffer is written in place; nothing in step() reads back to the host.
 
 Observation terms are ``_obs_<name>`` methods (see ``observations.py``) and reward terms
 ``_reward_<name>`` methods (``rewards.py``); the config lists term names and scales, and unknown
@@ -27,6 +28,7 @@ from legged_tendon.envs.base import domain_rand
 from legged_tendon.envs.base.config import Cfg, ConfigError
 from legged_tendon.envs.base.math_utils import quat_rotate_inverse, quat_to_roll_pitch
 from legged_tendon.envs.base.observations import BaseObservations
+from legged_tendon.envs.base.random_pool import RandomPool
 from legged_tendon.envs.base.rewards import BaseRewards
 from legged_tendon.kernels.chain import ActuatorChain, ChainConfig
 from legged_tendon.sim.device import share_stream_with_torch
@@ -64,8 +66,10 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         self._build_chain()
         self._alloc_buffers()
         domain_rand.apply_startup(self)
+        self._alloc_obs_and_pool()
         self._capture()
         self.reset()
+        self._capture_post()
 
     # ------------------------------------------------------------------ construction
     def _load_robot(self) -> None:
@@ -159,8 +163,10 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         self.last_dof_vel = z(n, d)
         lo, hi = self.cfg.domain_rand.action_delay_range
         self.max_delay = int(hi)
-        self.action_hist = z(n, self.max_delay + 1, d)
+        self.action_hist = z(n, self.max_delay + 1, d)   # ring buffer, newest at _hist_ptr
+        self._hist_ptr = 0
         self.action_delay = torch.zeros(n, dtype=torch.long, device=dev)
+        self._actions_in = z(n, d)
         self.env_ids = torch.arange(n, device=dev)
         self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=dev)
         self.reset_buf = torch.ones(n, dtype=torch.bool, device=dev)
@@ -179,10 +185,48 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         half = (self.dof_pos_limits[:, 1] - self.dof_pos_limits[:, 0]) * 0.5 * self.cfg.rewards.soft_dof_pos_limit
         self.soft_dof_pos_limits = torch.stack([mid - half, mid + half], dim=1)
         self.gravity_vec = torch.tensor([0.0, 0.0, -1.0], device=dev).repeat(n, 1)
+        init = self.cfg.init_state
+        self._base_vel_noise = torch.tensor([init.base_lin_vel_noise] * 3 + [init.base_ang_vel_noise] * 3, device=dev)
         self.common_step_counter = 0
         self.bad_state_count = torch.zeros((), device=dev)
-        self.extras: dict[str, Any] = {"episode": {}, "log": {}}
+        # derived state (written in place by _update_state)
+        q, qd = self.joint_q, self.joint_qd
+        self.base_pos, self.base_quat = q[:, :3], q[:, 3:7]
+        self.base_lin_vel_w, self.base_ang_vel_w = qd[:, :3], qd[:, 3:6]
+        self.base_lin_vel, self.base_ang_vel, self.projected_gravity = z(n, 3), z(n, 3), z(n, 3)
+        self.roll, self.pitch = z(n), z(n)
+        self.foot_pos = z(n, len(self.foot_body_ids), 3)
+        self._foot_ids = torch.tensor(self.foot_body_ids, dtype=torch.long, device=dev)
+        # index tensors used inside the (graph-captured) step: no host lists there
+        names = self.joint_names
+        tendon = [i for i, st in enumerate(self.actuator_params.tendon_stage) if st > 0]
+        self.idx = {"hip_roll_yaw": torch.tensor([i for i, nm in enumerate(names) if nm.endswith(("hip_roll", "hip_yaw"))],
+                                                 device=dev),
+                    "tendon": torch.tensor(tendon, device=dev)}  # tendon joints of the first leg
+        self.foot_contact = torch.zeros(n, self.worlds.num_feet, dtype=torch.bool, device=dev)
+        self.extras: dict[str, Any] = {"episode": {f"rew_{k}": torch.zeros((), device=dev) for k in self.episode_sums},
+                                       "log": {"/sim/bad_state_resets": self.bad_state_count},
+                                       "time_outs": self.time_out_buf}
         self._update_state()
+
+    def _alloc_obs_and_pool(self) -> None:
+        """Random pool layout and observation buffers (needs the obs terms' widths)."""
+        n, d, dev = self.num_envs, self.num_dof, self.device
+        z = lambda *s: torch.zeros(*s, device=dev)
+        self.pool = RandomPool(n, dev, self.generator)
+        for name, width in (("reset_q", d), ("reset_z", 1), ("reset_qd", 6 + d), ("dr_strength", d), ("dr_lam", d),
+                            ("dr_K", 1), ("dr_eps", 1), ("dr_delay", 1), ("push", 2)):
+            self.pool.reserve(name, width)
+        widths = {}
+        for group in ("policy", "critic"):
+            widths[group] = 0
+            for name in getattr(self.cfg.observations, group):
+                w = int(getattr(self, f"_obs_{name}")().shape[1])
+                widths[group] += w
+                if group == "policy":
+                    self.pool.reserve(f"noise_{name}", w)
+        self.pool.finalize()
+        self.obs_buf = TensorDict({g: z(n, w) for g, w in widths.items()}, batch_size=[n], device=dev)
 
     # ------------------------------------------------------------------ physics
     def _physics(self) -> None:
@@ -198,6 +242,34 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
                 self._physics()
             self.graph = cap.graph
 
+    def _capture_post(self) -> None:
+        """Capture the post-physics torch work (state, rewards, resets, observations) as a CUDA graph."""
+        self.post_graph = None
+        if not (self.wp_device.is_cuda and bool(self.cfg.sim.graph_post_physics)):
+            return
+        stream = torch.cuda.current_stream()
+        saved = self._snapshot()
+        try:
+            for _ in range(2):  # warm-up on the capture stream
+                self._post_physics()
+            graph = torch.cuda.CUDAGraph()
+            with torch.cuda.graph(graph, stream=stream):
+                self._post_physics()
+            self.post_graph = graph
+        except Exception as exc:  # pragma: no cover - CUDA only
+            print(f"[env] post-physics CUDA graph capture failed ({exc!r}); running it eagerly")
+            self.post_graph = None
+        self._restore(saved)
+
+    def _snapshot(self) -> dict[str, torch.Tensor]:
+        return {"q": self.joint_q.clone(), "qd": self.joint_qd.clone(), "len": self.episode_length_buf.clone()}
+
+    def _restore(self, saved: dict[str, torch.Tensor]) -> None:
+        self.joint_q.copy_(saved["q"])
+        self.joint_qd.copy_(saved["qd"])
+        self.episode_length_buf.copy_(saved["len"])
+        self.reset()
+
     def simulate(self) -> None:
         """One control step of physics (graph replay when captured)."""
         if self.graph is not None:
@@ -212,28 +284,41 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         """Apply policy actions (N, D) for one control step."""
-        clip = float(self.cfg.control.clip_actions)
-        self.last_actions.copy_(self.actions)
-        self.actions.copy_(torch.clamp(actions, -clip, clip))
-        self.action_hist = torch.roll(self.action_hist, 1, dims=1)
-        self.action_hist[:, 0] = self.actions
-        self.applied_actions.copy_(self.action_hist[self.env_ids, self.action_delay])
-        self.last_dof_vel.copy_(self.dof_vel)
-        self.simulate()
-        self.episode_length_buf += 1
-        self.common_step_counter += 1
-        self._update_state()
+        self.pool.refresh()
+        self._actions_in.copy_(actions)
         domain_rand.push(self)
+        self._pre_physics()
+        self.simulate()
+        self.common_step_counter += 1
+        if self.post_graph is not None:
+            self.post_graph.replay()
+        else:
+            self._post_physics()
+        return self.obs_buf, self.rew_buf, self.reset_buf, self.extras
+
+    def _pre_physics(self) -> None:
+        """Clip the actions, push them into the delay ring buffer and pick each env's delayed action."""
+        clip = float(self.cfg.control.clip_actions)
+        h = self.max_delay + 1
+        self.last_actions.copy_(self.actions)
+        torch.clamp(self._actions_in, -clip, clip, out=self.actions)
+        self.action_hist[:, self._hist_ptr] = self.actions
+        idx = torch.remainder(self._hist_ptr - self.action_delay, h)
+        self.applied_actions.copy_(self.action_hist[self.env_ids, idx])
+        self._hist_ptr = (self._hist_ptr + 1) % h
+        self.last_dof_vel.copy_(self.dof_vel)
+
+    def _post_physics(self) -> None:
+        self.episode_length_buf += 1
+        self._update_state()
         self._check_termination()
         self._compute_reward()
         self._reset_done()
         self._compute_observations()
-        self.extras["time_outs"] = self.time_out_buf
-        return self.obs_buf, self.rew_buf, self.reset_buf, self.extras
 
     def reset(self) -> tuple[TensorDict, dict]:
         """Reset all environments."""
-        self.reset_buf[:] = True
+        self.reset_buf.fill_(True)
         self._reset_envs(self.reset_buf)
         self._update_state()
         self._compute_observations()
@@ -241,29 +326,26 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
 
     # ------------------------------------------------------------------ state
     def _update_state(self) -> None:
-        """Derived state buffers (world -> base frame) from the Newton state; no side effects elsewhere."""
-        q = self.joint_q
-        self.base_pos = q[:, :3]
-        self.base_quat = q[:, 3:7]
-        self.base_lin_vel_w = self.joint_qd[:, :3]
-        self.base_ang_vel_w = self.joint_qd[:, 3:6]
-        self.base_lin_vel = quat_rotate_inverse(self.base_quat, self.base_lin_vel_w)
-        self.base_ang_vel = quat_rotate_inverse(self.base_quat, self.base_ang_vel_w)
-        self.projected_gravity = quat_rotate_inverse(self.base_quat, self.gravity_vec)
-        self.roll, self.pitch = quat_to_roll_pitch(self.base_quat)
-        self.foot_pos = self.body_q[:, self.foot_body_ids, :3]
-        self.foot_contact = self.foot_force > 1.0
+        """Derived state buffers (world -> base frame) from the Newton state, written in place."""
+        self.base_lin_vel.copy_(quat_rotate_inverse(self.base_quat, self.base_lin_vel_w))
+        self.base_ang_vel.copy_(quat_rotate_inverse(self.base_quat, self.base_ang_vel_w))
+        self.projected_gravity.copy_(quat_rotate_inverse(self.base_quat, self.gravity_vec))
+        roll, pitch = quat_to_roll_pitch(self.base_quat)
+        self.roll.copy_(roll)
+        self.pitch.copy_(pitch)
+        self.foot_pos.copy_(self.body_q.index_select(1, self._foot_ids)[:, :, :3])
+        torch.gt(self.foot_force, 1.0, out=self.foot_contact)
 
     def _check_termination(self) -> None:
         a = self.cfg.asset
         finite = torch.isfinite(self.joint_q).all(1) & torch.isfinite(self.joint_qd).all(1)
         exploding = (self.dof_vel.abs().amax(1) > a.max_joint_vel) | (self.base_lin_vel_w.norm(dim=1) > a.max_base_vel)
-        self.bad_state_buf = ~finite | exploding
+        self.bad_state_buf.copy_(~finite | exploding)
         fell = (self.base_pos[:, 2] < a.terminate_base_height) | (self.roll.abs() > a.terminate_tilt) | \
             (self.pitch.abs() > a.terminate_tilt)
-        self.time_out_buf = self.episode_length_buf >= self.max_episode_length
-        self.terminated_buf = fell | self.bad_state_buf
-        self.reset_buf = self.terminated_buf | self.time_out_buf
+        self.time_out_buf.copy_(self.episode_length_buf >= self.max_episode_length)
+        self.terminated_buf.copy_(fell | self.bad_state_buf)
+        self.reset_buf.copy_(self.terminated_buf | self.time_out_buf)
 
     def _compute_reward(self) -> None:
         self.rew_buf.zero_()
@@ -278,29 +360,27 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         done = self.reset_buf
         ep_s = float(self.cfg.env.episode_length_s)
         for name in self.reward_scales:
-            self.last_episode_sums[name] = torch.where(done, self.episode_sums[name], self.last_episode_sums[name])
-            self.extras["episode"][f"rew_{name}"] = self.last_episode_sums[name].mean() / ep_s
+            self.last_episode_sums[name].copy_(torch.where(done, self.episode_sums[name], self.last_episode_sums[name]))
+            self.extras["episode"][f"rew_{name}"].copy_(self.last_episode_sums[name].mean() / ep_s)
             self.episode_sums[name].masked_fill_(done, 0.0)
         self.bad_state_count += self.bad_state_buf.sum()
-        self.extras["log"]["/sim/bad_state_resets"] = self.bad_state_count
         self._reset_envs(done)
         self._update_state()
 
     def _reset_envs(self, mask: torch.Tensor) -> None:
         """Reset the envs in ``mask`` (bool, N) to a randomised default state; device-only."""
-        n, dev = self.num_envs, self.device
         init = self.cfg.init_state
         m = mask[:, None]
-        u = lambda *shape: 2.0 * torch.rand(*shape, device=dev, generator=self.generator) - 1.0
+        pool = self.pool
         new_q = self.default_joint_q.clone()
-        new_q[:, 7:] += init.joint_pos_noise * u(n, self.num_dof)
+        new_q[:, 7:] += init.joint_pos_noise * pool.sym("reset_q")
         new_q[:, 7:] = torch.clamp(new_q[:, 7:], self.dof_pos_limits[:, 0], self.dof_pos_limits[:, 1])
-        new_q[:, 2] += init.base_height_noise * u(n)
-        new_qd = torch.cat([init.base_lin_vel_noise * u(n, 3), init.base_ang_vel_noise * u(n, 3),
-                            init.joint_vel_noise * u(n, self.num_dof)], dim=1)
+        new_q[:, 2] += init.base_height_noise * pool.sym("reset_z")[:, 0]
+        rq = pool.sym("reset_qd")
+        new_qd = torch.cat([self._base_vel_noise * rq[:, :6], init.joint_vel_noise * rq[:, 6:]], dim=1)
         self.joint_q.copy_(torch.where(m, new_q, self.joint_q))
-        self.joint_qd.copy_(torch.where(m, new_qd, torch.nan_to_num(self.joint_qd)))
-        self.world_mask[:n] = mask
+        self.joint_qd.copy_(torch.where(m, new_qd, self.joint_qd))
+        self.world_mask[: self.num_envs] = mask
         self.worlds.reset_worlds(self.world_mask_wp)
         self.chain_mask.copy_(mask.to(torch.int32))
         self.chain.reset(self.chain_mask)
@@ -312,7 +392,6 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
 
     # ------------------------------------------------------------------ observations
     def _compute_observations(self) -> None:
-        groups = {}
         clip = float(self.cfg.normalization.clip_observations)
         for group in ("policy", "critic"):
             terms = []
@@ -321,12 +400,14 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
                 if group == "policy":
                     t = self._add_noise(name, t)
                 terms.append(t)
-            groups[group] = torch.clamp(torch.nan_to_num(torch.cat(terms, dim=1)), -clip, clip)
-        self.obs_buf = TensorDict(groups, batch_size=[self.num_envs], device=self.device)
+            out = self.obs_buf[group]
+            torch.cat(terms, dim=1, out=out)
+            torch.nan_to_num_(out, nan=0.0, posinf=clip, neginf=-clip)
+            out.clamp_(-clip, clip)
 
     def _add_noise(self, name: str, t: torch.Tensor) -> torch.Tensor:
         nz = self.cfg.noise
         if not nz.add_noise or name not in nz.noise_scales:
             return t
         scale = float(nz.noise_scales[name]) * float(nz.noise_level) * self._obs_scale(name)
-        return t + scale * (2.0 * torch.rand(t.shape, device=self.device, generator=self.generator) - 1.0)
+        return t + scale * self.pool.sym(f"noise_{name}")

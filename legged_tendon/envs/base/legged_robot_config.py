@@ -111,7 +111,8 @@ class LeggedRobotCfg(BaseConfig):
         njmax = 80
         nconmax = 40
         cone = "pyramidal"
-        use_cuda_graph = True            # capture the physics substeps (CUDA only)
+        use_cuda_graph = True            # capture the physics substeps as a Warp graph (CUDA; CPU with MuJoCo)
+        graph_post_physics = True        # capture state/reward/reset/obs torch work as a CUDA graph (CUDA)
 
 
 class LeggedRobotCfgPPO(BaseConfig):

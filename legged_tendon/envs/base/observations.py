@@ -59,5 +59,5 @@ class BaseObservations:
 
     def _obs_actuator_params(self) -> torch.Tensor:
         """Privileged: randomised lambda (tendon joints) and tendon stiffness scale (3)."""
-        lam = self.chain_lam[:, [3, 4]]
+        lam = self.chain_lam.index_select(1, self.idx["tendon"])
         return torch.cat([lam * 10.0, (self.chain_K / self.actuator_params.K)[:, None] - 1.0], dim=1)

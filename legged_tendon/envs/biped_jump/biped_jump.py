@@ -79,8 +79,8 @@ class BipedJump(LeggedRobot):
 
     def _reward_hip_deviation(self) -> torch.Tensor:
         """|hip roll| + |hip yaw| deviation from the default pose, rad."""
-        idx = [1, 2, 6, 7]
-        return (self.dof_pos[:, idx] - self.default_dof_pos[idx]).abs().sum(1)
+        idx = self.idx["hip_roll_yaw"]
+        return (self.dof_pos.index_select(1, idx) - self.default_dof_pos.index_select(0, idx)).abs().sum(1)
 
     def _reward_landing_impact(self) -> torch.Tensor:
         """Foot normal force above jump.impact_force, N (summed over feet)."""
