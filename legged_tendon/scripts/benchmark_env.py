@@ -58,6 +58,31 @@ def count_host_syncs(env, actions, steps: int = 5) -> float:
         torch.cuda.set_sync_debug_mode(0)
 
 
+def graph_vs_eager(env, steps: int = 5) -> float:
+    """Max |obs difference| after ``steps`` identical steps with and without the post-physics graph."""
+    import torch
+
+    if env.post_graph is None:
+        return float("nan")
+    snap = env._snapshot()
+    gen = env.generator.get_state()
+    hist, ptr, counter = env.action_hist.clone(), env._hist_ptr, env.common_step_counter
+    acts = [0.3 * torch.ones(env.num_envs, env.num_actions, device=env.device) * (k % 3 - 1) for k in range(steps)]
+    outs = []
+    graph = env.post_graph
+    for mode in ("graph", "eager"):
+        env._restore(snap)
+        env.generator.set_state(gen)
+        env.action_hist.copy_(hist)
+        env._hist_ptr, env.common_step_counter = ptr, counter
+        env.post_graph = graph if mode == "graph" else None
+        for a in acts:
+            env.step(a)
+        outs.append(env.obs_buf["critic"].clone())
+    env.post_graph = graph
+    return float((outs[0] - outs[1]).abs().max())
+
+
 def bench_size(task: str, n: int, device: str, steps: int, ppo_iters: int) -> dict:
     import torch
     import warp as wp
@@ -87,6 +112,14 @@ def bench_size(task: str, n: int, device: str, steps: int, ppo_iters: int) -> di
     r["step_zero_s"] = _rate(lambda: env.step(zeros), env, steps)
     env.reset()
     r["step_rand_s"] = _rate(lambda: env.step(rand()), env, steps)
+    r["post_graph"] = env.post_graph is not None
+    if env.post_graph is not None:
+        graph = env.post_graph
+        env.post_graph = None
+        env.reset()
+        r["step_zero_eager_s"] = _rate(lambda: env.step(zeros), env, steps)
+        env.post_graph = graph
+        r["graph_vs_eager_obs_diff"] = graph_vs_eager(env)
     # split of one step
     ch = env.chain
     chain_call = lambda: ch.step(w.q, w.qd, env.chain_actions_wp, w.joint_f)
@@ -137,6 +170,11 @@ def format_table(rows: list[dict]) -> str:
                    f"{n / r['step_rand_s']:>10.0f} {r['raw_s'] / r['step_zero_s']:>6.2f} {pct('physics_s'):>6.1f} "
                    f"{pct('chain_s'):>6.2f} {pct('obs_rew_s'):>8.1f} {pct('reset_s'):>6.1f} "
                    f"{r['gpu_mem_per_env_kb']:>7.1f} {r['host_syncs_per_step']:>5.1f} {r['ppo_samples_s']:>11.0f}")
+    for r in rows:
+        if r.get("post_graph"):
+            out.append(f"{r['device']} {r['envs']}: env.step without the post-physics CUDA graph "
+                       f"{r['envs'] / r['step_zero_eager_s']:.0f} steps/s; graph-vs-eager max |obs diff| "
+                       f"{r['graph_vs_eager_obs_diff']:.2e}")
     return "\n".join(out)
 
 
