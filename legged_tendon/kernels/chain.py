@@ -140,7 +140,8 @@ class ChainConfig:
         action_scale: per joint of one leg (rad for P, N*m for T).
         kp, kd: joint-space impedance per joint of one leg (N*m/rad, N*m*s/rad); the motors realise
             it through A^-1 (motor stiffness matrix A^-1 diag(kp) A^-T).
-        default_q: joint positions the P targets are offsets from, rad (per joint of one leg).
+        default_q: joint positions the P targets are offsets from, rad: per joint of one leg (used for
+            every leg) or one entry per joint of all legs (mirrored legs).
     """
 
     model: str = "coupled"
@@ -179,7 +180,10 @@ class ActuatorChain:
         self.num_envs, self.num_legs = num_envs, num_legs
         self.M = params.joints_per_leg
         self.D = num_legs * self.M
-        for name in ("action_scale", "kp", "kd", "default_q"):
+        if len(cfg.default_q) not in (self.M, self.D):
+            raise ValueError(f"default_q: expected {self.M} (one leg) or {self.D} (all joints) entries, "
+                             f"got {len(cfg.default_q)}")
+        for name in ("action_scale", "kp", "kd"):
             if len(getattr(cfg, name)) != self.M:
                 raise ValueError(f"{name}: expected {self.M} entries (joints per leg), got {len(getattr(cfg, name))}")
         self.device = wp.get_device(device)
@@ -192,7 +196,7 @@ class ActuatorChain:
         f32 = lambda x: wp.array(np.asarray(x, dtype=np.float32), dtype=float, device=dev)
         i32 = lambda x: wp.array(np.asarray(x, dtype=np.int32), dtype=int, device=dev)
         self.action_scale = f32(tile(cfg.action_scale))
-        self.q_default = f32(tile(cfg.default_q))
+        self.q_default = f32(tile(cfg.default_q) if len(cfg.default_q) == self.M else np.asarray(cfg.default_q))
         self.kp = f32(tile(cfg.kp))
         self.kd = f32(tile(cfg.kd))
         self.r_m = f32(params.r_m)

@@ -37,12 +37,13 @@ def load_policy(task_name: str, run_dir: Path, ckpt: Path, env, device: str):
     return runner, runner.get_inference_policy(device)
 
 
-def play(args: argparse.Namespace) -> dict:
-    """Roll out, print metrics, export. Returns the metrics dict."""
+def play(args: argparse.Namespace, log_root: Path | None = None) -> dict:
+    """Roll out, print metrics, export. Returns the metrics dict. ``log_root``: where runs live
+    (default: the repository's logs/)."""
     task = get_task(args.task)
     train_cfg = resolve(task.train_cfg)
     experiment = args.experiment_name or train_cfg.runner.experiment_name
-    run_dir = find_run(experiment, args.load_run)
+    run_dir = find_run(experiment, args.load_run, log_root)
     ckpt = find_checkpoint(run_dir, args.checkpoint)
     num_envs = args.num_envs or (64 if args.device.startswith("cuda") else 16)
     env_cfg = resolve(task.env_cfg, eval_overrides(num_envs, args.nominal))

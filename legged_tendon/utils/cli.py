@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import re
 import warnings
 
 import torch
@@ -43,7 +44,7 @@ def check_args(ap: argparse.ArgumentParser, args: argparse.Namespace) -> argpars
                           stacklevel=2)
             if args.num_envs is None:
                 args.num_envs = CPU_DEFAULT_ENVS
-    elif args.device != "cpu" and not args.device.startswith("cuda"):
+    elif args.device != "cpu" and not re.fullmatch(r"cuda(:\d+)?", args.device):
         ap.error(f"--device must be 'cpu' or 'cuda[:N]', got {args.device!r}")
     elif args.device.startswith("cuda") and not torch.cuda.is_available():
         ap.error(f"--device {args.device}: CUDA is not available on this machine")

@@ -149,7 +149,7 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
                                 clip_mode=c.actuator.clip_mode, elastic=c.actuator.elastic,
                                 apply_motor_error=bool(c.actuator.apply_motor_error),
                                 action_scale=(float(scale),) * 5, kp=per_joint(c.control.stiffness),
-                                kd=per_joint(c.control.damping), default_q=tuple(self.default_dof_pos_np[:5]))
+                                kd=per_joint(c.control.damping), default_q=tuple(self.default_dof_pos_np))
         self.chain = ActuatorChain(self.actuator_params, chain_cfg, self.num_envs, 2, self.wp_device)
         self.chain_actions_wp = wp.zeros((self.num_envs, self.num_dof), dtype=float, device=self.wp_device)
         self.applied_actions = wp.to_torch(self.chain_actions_wp)
@@ -176,6 +176,7 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         self.rew_buf = z(n)
         self.episode_sums = {k: z(n) for k in self.reward_scales}
         self.last_episode_sums = {k: z(n) for k in self.reward_scales}
+        self.finished_once = torch.zeros(n, dtype=torch.bool, device=dev)  # env completed >= 1 episode
         self.world_mask = torch.zeros(n + 1, dtype=torch.bool, device=dev)
         self.world_mask_wp = wp.from_torch(self.world_mask, dtype=wp.bool)
         self.chain_mask = torch.zeros(n, dtype=torch.int32, device=dev)
@@ -359,9 +360,11 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
     def _reset_done(self) -> None:
         done = self.reset_buf
         ep_s = float(self.cfg.env.episode_length_s)
-        for name in self.reward_scales:
+        self.finished_once |= done
+        count = self.finished_once.sum().clamp(min=1)
+        for name in self.reward_scales:  # mean of the last completed episode of the envs that completed one
             self.last_episode_sums[name].copy_(torch.where(done, self.episode_sums[name], self.last_episode_sums[name]))
-            self.extras["episode"][f"rew_{name}"].copy_(self.last_episode_sums[name].mean() / ep_s)
+            self.extras["episode"][f"rew_{name}"].copy_(self.last_episode_sums[name].sum() / count / ep_s)
             self.episode_sums[name].masked_fill_(done, 0.0)
         self.bad_state_count += self.bad_state_buf.sum()
         self._reset_envs(done)

@@ -1,0 +1,104 @@
+"""Command-line arguments of train.py / play.py: one-line errors naming the flag (argparse exits with
+status 2), the device default and the CPU default env count. Nothing is built or trained here."""
+
+from __future__ import annotations
+
+import argparse
+
+import pytest
+import torch
+
+from legged_tendon.rl.play import add_play_args
+from legged_tendon.scripts import play as play_script
+from legged_tendon.scripts import train as train_script
+from legged_tendon.utils import cli
+
+
+def parse(argv: list[str], play: bool = False) -> tuple[argparse.ArgumentParser, argparse.Namespace]:
+    ap = cli.base_parser("test")
+    if play:
+        add_play_args(ap)
+    return ap, ap.parse_args(argv)
+
+
+def expect_exit(capsys, argv: list[str], *needles: str) -> str:
+    ap, args = parse(argv)
+    with pytest.raises(SystemExit) as exc:
+        cli.check_args(ap, args)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    for n in needles:
+        assert n in err, f"{n!r} not in {err!r}"
+    return err
+
+
+@pytest.fixture
+def no_cuda(monkeypatch):
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+
+
+def test_unknown_task(capsys):
+    err = expect_exit(capsys, ["--task", "biped_walk", "--device", "cpu"], "--task", "biped_walk")
+    assert "biped_jump_direct" in err  # lists the registered tasks
+
+
+@pytest.mark.parametrize("flag, value", [("--num_envs", "0"), ("--num_envs", "-4"), ("--max_iterations", "0")])
+def test_non_positive_counts(capsys, flag, value):
+    expect_exit(capsys, [flag, value, "--device", "cpu"], flag, value)
+
+
+@pytest.mark.parametrize("device", ["tpu", "gpu", "cud:0"])
+def test_bad_device_string(capsys, device):
+    expect_exit(capsys, ["--device", device], "--device", device)
+
+
+def test_cuda_device_without_cuda(capsys, no_cuda):
+    expect_exit(capsys, ["--device", "cuda:0"], "--device", "CUDA is not available")
+
+
+def test_cpu_default_env_count(no_cuda):
+    ap, args = parse([])
+    with pytest.warns(UserWarning, match="no CUDA device"):
+        out = cli.check_args(ap, args)
+    assert out.device == "cpu"
+    assert out.num_envs == 64  # CPU_DEFAULT_ENVS: small enough for a 2-core machine
+    assert cli.CPU_DEFAULT_ENVS == 64
+
+
+def test_explicit_env_count_kept_on_cpu(no_cuda):
+    ap, args = parse(["--num_envs", "8"])
+    with pytest.warns(UserWarning):
+        out = cli.check_args(ap, args)
+    assert (out.device, out.num_envs) == ("cpu", 8)
+
+
+def test_explicit_cpu_device_keeps_num_envs_unset():
+    ap, args = parse(["--device", "cpu", "--task", "biped_jump_static", "--max_iterations", "2"])
+    out = cli.check_args(ap, args)
+    assert (out.device, out.num_envs, out.task, out.max_iterations) == ("cpu", None, "biped_jump_static", 2)
+
+
+def test_defaults():
+    _, args = parse([], play=True)
+    assert args.task == "biped_jump"
+    assert args.seconds == 10.0 and args.log_format == "npz" and args.log_envs == 1
+    assert args.load_run is None and args.checkpoint is None and not args.resume
+
+
+def test_train_script_rejects_bad_args(capsys):
+    with pytest.raises(SystemExit) as exc:
+        train_script.main(["--num_envs", "0", "--device", "cpu"])
+    assert exc.value.code == 2 and "--num_envs" in capsys.readouterr().err
+
+
+def test_play_script_rejects_non_positive_seconds(capsys):
+    with pytest.raises(SystemExit) as exc:
+        play_script.main(["--seconds", "0", "--device", "cpu"])
+    assert exc.value.code == 2 and "--seconds" in capsys.readouterr().err
+
+
+def test_play_script_missing_run_is_one_line_error(capsys, tmp_path):
+    code = play_script.main(["--device", "cpu", "--load_run", str(tmp_path / "nope")])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "--load_run" in err and len(err.strip().splitlines()) == 1

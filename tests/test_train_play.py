@@ -1,0 +1,186 @@
+"""End to end on the CPU: a 2-iteration PPO run of biped_jump with 4 envs (train.train with the
+CLI's arguments, logs under a temporary folder), then play (metrics, TorchScript + ONNX export,
+rollout log, USD animation) on that run. The ONNX export is checked with onnxruntime here against
+the TorchScript export and the runner's policy on real observations, independently of
+``export.check_onnx``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from legged_tendon.measurements import read_log
+from legged_tendon.rl.play import add_play_args, load_policy, play
+from legged_tendon.rl.train import train
+from legged_tendon.utils.cli import base_parser, check_args
+
+NUM_ENVS = 4
+ITERATIONS = 2
+PLAY_SECONDS = 0.6  # 30 control steps of 0.02 s
+PLAY_ENVS = 2
+# third-party deprecations raised inside rsl_rl's exporters (torch.jit.script/load, torch.onnx)
+pytestmark = [pytest.mark.filterwarnings("ignore:`torch.jit.*:DeprecationWarning"),
+              pytest.mark.filterwarnings("ignore:.*LeafSpec.*:FutureWarning")]
+JOINT_NAMES = [f"{leg}_{j}" for leg in ("left", "right")
+               for j in ("hip_pitch", "hip_roll", "hip_yaw", "knee_pitch", "ankle_pitch")]
+
+
+def cli_args(argv: list[str], with_play: bool = False):
+    ap = base_parser("test")
+    if with_play:
+        add_play_args(ap)
+    return check_args(ap, ap.parse_args(argv))
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("logs")
+    args = cli_args(["--task", "biped_jump", "--num_envs", str(NUM_ENVS), "--max_iterations", str(ITERATIONS),
+                     "--device", "cpu", "--run_name", "test"])
+    out = train(args, log_root=root)
+    assert out.parent == root / "biped_jump"  # logs/<experiment>/<stamp>_<run_name>
+    return out
+
+
+@pytest.fixture(scope="module")
+def played(run_dir, tmp_path_factory):
+    export = tmp_path_factory.mktemp("export")
+    args = cli_args(["--task", "biped_jump", "--device", "cpu", "--num_envs", str(PLAY_ENVS),
+                     "--load_run", str(run_dir), "--export_dir", str(export), "--seconds", str(PLAY_SECONDS),
+                     "--nominal"], with_play=True)
+    metrics = play(args)
+    return export, metrics
+
+
+# ---------------------------------------------------------------------------------------- train
+def test_run_folder_contents(run_dir):
+    assert run_dir.name.endswith("_test")
+    models = sorted(p.name for p in run_dir.glob("model_*.pt"))
+    assert models == ["model_0.pt", f"model_{ITERATIONS - 1}.pt"]  # save_interval 50: first and last
+    for name in ("env_cfg.json", "train_cfg.json", "args.json"):
+        assert (run_dir / name).is_file(), name
+    assert list(run_dir.rglob("events.out.tfevents.*")), "no tensorboard events file"
+    assert not list(run_dir.rglob("*.tmp")), "temporary files left behind"
+
+
+def test_saved_configs(run_dir):
+    env_cfg = json.loads((run_dir / "env_cfg.json").read_text())
+    assert env_cfg["env"]["num_envs"] == NUM_ENVS
+    assert env_cfg["actuator"]["model"] == "coupled" and env_cfg["jump"]["period"] == 0.9
+    train_cfg = json.loads((run_dir / "train_cfg.json").read_text())
+    assert train_cfg["obs_groups"] == {"actor": ["policy"], "critic": ["critic"]}
+    assert train_cfg["actor"]["hidden_dims"] == [256, 256, 128]
+    assert train_cfg["algorithm"]["learning_rate"] == 3.0e-4
+    args = json.loads((run_dir / "args.json").read_text())
+    assert args["task"] == "biped_jump" and args["max_iterations"] == ITERATIONS and args["device"] == "cpu"
+
+
+def test_tensorboard_has_scalars(run_dir):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    files = sorted(run_dir.rglob("events.out.tfevents.*"))
+    acc = EventAccumulator(str(files[0].parent))
+    acc.Reload()
+    tags = acc.Tags()["scalars"]
+    reward_tags = [t for t in tags if "rew_alive" in t]
+    assert reward_tags, f"no episode reward scalars in {tags}"
+    assert len(acc.Scalars(reward_tags[0])) == ITERATIONS
+
+
+def test_checkpoints_load(run_dir):
+    for it in (0, ITERATIONS - 1):
+        ck = torch.load(run_dir / f"model_{it}.pt", weights_only=False, map_location="cpu")
+        assert ck["iter"] == it
+        assert {"actor_state_dict", "critic_state_dict", "optimizer_state_dict"} <= set(ck)
+    first = torch.load(run_dir / "model_0.pt", weights_only=False)["actor_state_dict"]
+    last = torch.load(run_dir / f"model_{ITERATIONS - 1}.pt", weights_only=False)["actor_state_dict"]
+    assert any(not torch.equal(first[k], last[k]) for k in first), "training changed no actor weight"
+
+
+# ---------------------------------------------------------------------------------------- play
+def test_play_exports(played):
+    export, _ = played
+    for name in ("policy.pt", "policy.onnx", "rollout_env0.npz", "metrics.json", "rollout.usda"):
+        assert (export / name).is_file(), name
+    assert not list(export.rglob("*.tmp"))
+
+
+def test_play_rollout_log(played, run_dir):
+    export, _ = played
+    log = read_log(export / "rollout_env0.npz", required=["q", "qd", "tau_j", "tau_j_safe"])
+    steps = round(PLAY_SECONDS / 0.02)
+    t = log["time"]
+    assert t.shape == (steps,)
+    np.testing.assert_allclose(np.diff(t), 0.02, rtol=1e-9)
+    for ch in ("q", "qd", "tau_j", "tau_j_safe"):
+        assert log[ch].shape == (steps, 10), ch
+        assert np.isfinite(log[ch]).all(), ch
+    assert (log["tau_j_safe"] >= 0).all()
+    assert np.abs(log["tau_j"]).max() > 0
+    assert list(log.meta["joint_names"]) == JOINT_NAMES
+    assert log.meta["robot"] == "tendon_biped"
+
+
+def test_play_metrics(played, run_dir):
+    export, metrics = played
+    saved = json.loads((export / "metrics.json").read_text())
+    assert saved["checkpoint"] == str(run_dir / f"model_{ITERATIONS - 1}.pt")
+    assert saved["task"] == "biped_jump" and saved["num_envs"] == PLAY_ENVS and saved["nominal"] is True
+    for k in ("apex_gain", "flight_time", "landing_success", "over_bound_share", "peak_joint_power"):
+        assert np.isfinite(saved[k]) and saved[k] == pytest.approx(metrics[k]), k
+    assert 0.0 <= saved["over_bound_share"] <= 1.0
+    assert saved["onnx_max_abs_diff"] < 1e-4
+
+
+def test_play_usd_animation(played):
+    from pxr import Usd
+
+    export, _ = played
+    stage = Usd.Stage.Open(str(export / "rollout.usda"))
+    steps = round(PLAY_SECONDS / 0.02)
+    assert stage.GetTimeCodesPerSecond() == pytest.approx(50.0)
+    assert stage.GetEndTimeCode() - stage.GetStartTimeCode() == pytest.approx(steps - 1)
+    assert stage.GetPrimAtPath("/rollout/world_0").IsValid()
+    assert not stage.GetPrimAtPath("/rollout/world_1").IsValid()  # only env 0 is written
+
+
+# ---------------------------------------------------------------------------------------- ONNX
+@pytest.fixture(scope="module")
+def loader_env():
+    from legged_tendon.envs.registry import make_env
+
+    env, _ = make_env("biped_jump", {"env.num_envs": NUM_ENVS, "noise.add_noise": False}, device="cpu", seed=5)
+    return env
+
+
+def test_onnx_matches_torchscript_and_runner_policy(played, run_dir, loader_env):
+    import onnxruntime as ort
+
+    export, _ = played
+    env = loader_env
+    gen = torch.Generator().manual_seed(0)
+    for _ in range(5):
+        obs, *_ = env.step(0.3 * (2 * torch.rand(NUM_ENVS, 10, generator=gen) - 1))
+    _, policy = load_policy("biped_jump", run_dir, run_dir / f"model_{ITERATIONS - 1}.pt", env, "cpu")
+    with torch.inference_mode():
+        want = policy(obs).numpy()
+    x = obs["policy"].numpy()
+    # out-of-distribution observations too (exercise the normaliser)
+    x_all = np.concatenate([x, np.random.default_rng(1).normal(0.0, 3.0, size=(8, x.shape[1])).astype(np.float32)])
+    jit = torch.jit.load(str(export / "policy.pt"))
+    with torch.inference_mode():
+        got_jit = jit(torch.from_numpy(x_all)).numpy()
+    sess = ort.InferenceSession(str(export / "policy.onnx"), providers=["CPUExecutionProvider"])
+    assert [i.name for i in sess.get_inputs()] == ["obs"]
+    got_onnx = np.concatenate([sess.run(None, {"obs": x_all[i:i + 1]})[0] for i in range(len(x_all))])
+    assert got_onnx.shape == (len(x_all), 10)
+    np.testing.assert_allclose(got_jit[:NUM_ENVS], want, atol=1e-5, rtol=1e-5)
+    np.testing.assert_allclose(got_onnx, got_jit, atol=1e-5, rtol=1e-5)
+    assert np.abs(want).max() > 1e-3  # not a zero policy
+    # the normaliser is in the exports: the raw MLP on un-normalised observations would differ
+    runner_mlp_raw = policy.mlp(torch.from_numpy(x)).detach().numpy()
+    assert np.abs(runner_mlp_raw - want).max() > 1e-4
