@@ -22,8 +22,10 @@ def main(argv: list[str] | None = None) -> int:
     args = check_args(ap, ap.parse_args(argv))
     if args.seconds <= 0:
         ap.error(f"--seconds must be > 0, got {args.seconds}")
+    from pathlib import Path
+
     try:
-        play(args)
+        play(args, Path(args.log_root) if args.log_root else None)
     except FileNotFoundError as exc:
         print(f"play.py: error: {exc}", file=sys.stderr)
         return 2

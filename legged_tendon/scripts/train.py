@@ -1,4 +1,7 @@
-"""Train a policy:  python legged_tendon/scripts/train.py --task=biped_jump [--num_envs 4096] [--device cuda:0]"""
+"""Train a policy:  python legged_tendon/scripts/train.py --task=biped_jump [--num_envs 4096] [--device cuda:0]
+
+Multi-GPU:  torchrun --nproc_per_node=N legged_tendon/scripts/train.py --task=biped_jump --distributed
+"""
 
 from __future__ import annotations
 
@@ -7,6 +10,7 @@ import sys
 
 os.environ.setdefault("GIT_PYTHON_REFRESH", "quiet")  # rsl_rl imports GitPython at import time
 os.environ.setdefault("MUJOCO_GL", "disable")
+os.environ.setdefault("NCCL_NVLS_ENABLE", "0")  # never NVLink multicast (can take shared GPUs down)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -14,8 +18,12 @@ def main(argv: list[str] | None = None) -> int:
     from legged_tendon.utils.cli import base_parser, check_args
 
     ap = base_parser(__doc__.strip())
+    ap.add_argument("--distributed", action="store_true",
+                    help="multi-GPU data-parallel training; start with torchrun --nproc_per_node=N")
     args = check_args(ap, ap.parse_args(argv))
-    train(args)
+    from pathlib import Path
+
+    train(args, Path(args.log_root) if args.log_root else None)
     return 0
 
 

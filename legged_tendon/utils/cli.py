@@ -26,6 +26,7 @@ def base_parser(description: str) -> argparse.ArgumentParser:
     ap.add_argument("--checkpoint", type=int, default=None, help="checkpoint iteration (default: latest)")
     ap.add_argument("--experiment_name", default=None, help="logs/<experiment_name>/ (default: the task's)")
     ap.add_argument("--run_name", default=None, help="suffix of the run folder")
+    ap.add_argument("--log_root", default=None, help="folder holding logs/<experiment>/ (default: repo logs/)")
     return ap
 
 
