@@ -88,8 +88,11 @@ def resample_on_reset(env, mask: torch.Tensor) -> None:
         lo, hi = env.actuator_params.lambda_range
         lam = torch.where(env._tendon_mask, _uniform(env, "dr_lam", lo, hi), env._lam_nominal)
         env.chain_lam.copy_(torch.where(m, lam, env.chain_lam))
-    if dr.randomize_stiffness:
-        K = env.actuator_params.K * _uniform(env, "dr_K", *dr.stiffness_scale_range)[:, 0]
+    pl = env.cfg.plant
+    k_scale = float(pl.stiffness_scale) if pl.enabled else 1.0
+    if dr.randomize_stiffness or k_scale != 1.0:
+        lo, hi = dr.stiffness_scale_range if dr.randomize_stiffness else (1.0, 1.0)
+        K = env.actuator_params.K * k_scale * _uniform(env, "dr_K", lo, hi)[:, 0]
         env.chain_K.copy_(torch.where(mask, K, env.chain_K))
         if env._elastic_on:
             r2 = env._r2.clamp(min=1e-12)
@@ -97,7 +100,8 @@ def resample_on_reset(env, mask: torch.Tensor) -> None:
             env.chain_compliance.copy_(torch.where(m & env._tendon_mask, comp, env.chain_compliance))
     if dr.randomize_epsilon:
         env.chain_eps.copy_(torch.where(mask, _uniform(env, "dr_eps", *dr.epsilon_range)[:, 0], env.chain_eps))
-    lo, hi = int(dr.action_delay_range[0]), int(dr.action_delay_range[1])
+    extra = int(pl.extra_delay_steps) if pl.enabled else 0
+    lo, hi = int(dr.action_delay_range[0]) + extra, int(dr.action_delay_range[1]) + extra
     delay = (lo + torch.floor(env.pool.u("dr_delay")[:, 0] * (hi - lo + 1))).long().clamp(lo, hi)
     env.action_delay.copy_(torch.where(mask, delay, env.action_delay))
 

@@ -31,6 +31,7 @@ from legged_tendon.envs.base.observations import BaseObservations
 from legged_tendon.envs.base.random_pool import RandomPool
 from legged_tendon.envs.base.rewards import BaseRewards
 from legged_tendon.kernels.chain import ActuatorChain, ChainConfig
+from legged_tendon.kernels.plant_effects import PlantEffects
 from legged_tendon.sim.device import share_stream_with_torch
 from legged_tendon.sim.world import RobotWorlds, SimSettings
 
@@ -154,6 +155,10 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         self.chain_actions_wp = wp.zeros((self.num_envs, self.num_dof), dtype=float, device=self.wp_device)
         self.applied_actions = wp.to_torch(self.chain_actions_wp)
         self.act = {name: wp.to_torch(buf) for name, buf in self.chain.buffers.items()}
+        pl = c.plant
+        self.plant = None
+        if pl.enabled:
+            self.plant = PlantEffects(self.chain.transmission, self.num_envs, pl.deadband, pl.coulomb, pl.viscous)
         self.act_penalty = wp.to_torch(self.chain.penalty)
 
     def _alloc_buffers(self) -> None:
@@ -162,7 +167,7 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         self.actions, self.last_actions = z(n, d), z(n, d)
         self.last_dof_vel = z(n, d)
         lo, hi = self.cfg.domain_rand.action_delay_range
-        self.max_delay = int(hi)
+        self.max_delay = int(hi) + (int(self.cfg.plant.extra_delay_steps) if self.cfg.plant.enabled else 0)
         self.action_hist = z(n, self.max_delay + 1, d)   # ring buffer, newest at _hist_ptr
         self._hist_ptr = 0
         self.action_delay = torch.zeros(n, dtype=torch.long, device=dev)
@@ -231,8 +236,14 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
 
     # ------------------------------------------------------------------ physics
     def _physics(self) -> None:
-        chain, w = self.chain, self.worlds
-        w.step(lambda: chain.step(w.q, w.qd, self.chain_actions_wp, w.joint_f))
+        chain, w, plant = self.chain, self.worlds, self.plant
+
+        def actuate() -> None:
+            chain.step(w.q, w.qd, self.chain_actions_wp, w.joint_f)
+            if plant is not None:
+                plant.step(chain.buffers["tau_m"], w.qd, chain.buffers["tau_j"], w.joint_f)
+
+        w.step(actuate)
 
     def _capture(self) -> None:
         self.graph = None

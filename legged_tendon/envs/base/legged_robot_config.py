@@ -51,6 +51,15 @@ class LeggedRobotCfg(BaseConfig):
         apply_motor_error = True         # apply the lambda attenuation in the simulator
         bound_mode = None                # override the robot file's bound mode (paper, power_conserving, dc_motor)
 
+    class plant:
+        # hidden effects of a "plant" that differs from the training model (transfer tests); zeros = none
+        enabled = False
+        deadband = 0.0                   # N*m, motor-side torque dead zone (all motors)
+        coulomb = 0.0                    # N*m, joint Coulomb friction (all joints)
+        viscous = 0.0                    # N*m*s/rad, joint viscous friction
+        extra_delay_steps = 0            # policy steps of actuation delay added to domain_rand's
+        stiffness_scale = 1.0            # true tendon stiffness / nominal (unmodelled stretch)
+
     class domain_rand:
         randomize_friction = True
         friction_range = (0.6, 1.25)
