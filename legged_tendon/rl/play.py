@@ -37,6 +37,18 @@ def load_policy(task_name: str, run_dir: Path, ckpt: Path, env, device: str):
     return runner, runner.get_inference_policy(device)
 
 
+def evaluate(task_name: str, run_dir: Path, ckpt: Path, overrides: dict, device: str, seconds: float,
+             seed: int = 0, record_bodies: bool = False):
+    """Build the task's env with ``overrides``, load the checkpoint, roll out ``seconds``.
+
+    Returns (metrics, rollout, env, runner)."""
+    task = get_task(task_name)
+    env = task.env_class(resolve(task.env_cfg, overrides), device=device, seed=seed)
+    runner, policy = load_policy(task_name, run_dir, ckpt, env, device)
+    ro = record(env, lambda obs: policy(obs), int(round(seconds / env.dt)), record_bodies=record_bodies)
+    return jump_metrics(ro), ro, env, runner
+
+
 def play(args: argparse.Namespace, log_root: Path | None = None) -> dict:
     """Roll out, print metrics, export. Returns the metrics dict. ``log_root``: where runs live
     (default: the repository's logs/)."""
@@ -46,13 +58,9 @@ def play(args: argparse.Namespace, log_root: Path | None = None) -> dict:
     run_dir = find_run(experiment, args.load_run, log_root)
     ckpt = find_checkpoint(run_dir, args.checkpoint)
     num_envs = args.num_envs or (64 if args.device.startswith("cuda") else 16)
-    env_cfg = resolve(task.env_cfg, eval_overrides(num_envs, args.nominal))
-    env = task.env_class(env_cfg, device=args.device, seed=args.seed or 0)
-    runner, policy = load_policy(args.task, run_dir, ckpt, env, args.device)
-    steps = int(round(args.seconds / env.dt))
-    print(f"[play] {ckpt} on {num_envs} envs for {steps} steps ({args.seconds} s)")
-    ro = record(env, lambda obs: policy(obs), steps, record_bodies=not args.no_usd)
-    metrics = jump_metrics(ro)
+    print(f"[play] {ckpt} on {num_envs} envs for {args.seconds} s")
+    metrics, ro, env, runner = evaluate(args.task, run_dir, ckpt, eval_overrides(num_envs, args.nominal),
+                                        args.device, args.seconds, args.seed or 0, record_bodies=not args.no_usd)
     print(format_metrics(metrics))
     out = Path(args.export_dir) if args.export_dir else run_dir / "exported"
     out.mkdir(parents=True, exist_ok=True)

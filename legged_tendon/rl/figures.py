@@ -1,0 +1,67 @@
+"""Plots in the style of the paper's Figures 5-14: one method against a baseline over one rollout.
+
+Joint position, velocity and torque of hip pitch, knee and ankle (left leg), roll and pitch, base
+(COM) and foot height against time. Inputs are ``Rollout`` objects; env 0 is plotted.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from legged_tendon.rl.metrics import _roll_pitch
+from legged_tendon.rl.rollout import Rollout
+
+JOINTS = {"hip pitch": 0, "knee": 3, "ankle": 4}
+
+
+def _series(ro: Rollout, env: int = 0, seconds: float = 4.0) -> dict[str, np.ndarray]:
+    n = min(ro.num_steps, int(round(seconds / ro.dt)))
+    c = ro.channels
+    roll, pitch = _roll_pitch(c["base_quat"][:n, env])
+    return {"t": np.arange(n) * ro.dt, "q": c["q"][:n, env], "qd": c["qd"][:n, env], "tau": c["tau_j"][:n, env],
+            "safe": c["tau_j_safe"][:n, env], "roll": roll, "pitch": pitch, "z": c["base_pos"][:n, env, 2],
+            "foot": c["x_foot_z"][:n, env]}
+
+
+def compare_figure(ours: Rollout, base: Rollout, label_ours: str, label_base: str, path: Path,
+                   title: str, seconds: float = 4.0) -> Path:
+    """Write a 3x4 panel PNG comparing two rollouts (blue solid = ours, orange dashed = baseline)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    a, b = _series(ours, seconds=seconds), _series(base, seconds=seconds)
+    fig, ax = plt.subplots(3, 4, figsize=(16, 9), sharex=True)
+    styles = ((a, label_ours, dict(color="tab:blue", ls="-")), (b, label_base, dict(color="tab:orange", ls="--")))
+    for col, (name, j) in enumerate(JOINTS.items()):
+        for s, lab, st in styles:
+            ax[0, col].plot(s["t"], s["q"][:, j], label=lab, **st)
+            ax[1, col].plot(s["t"], s["qd"][:, j], **st)
+            ax[2, col].plot(s["t"], s["tau"][:, j], **st)
+            ax[2, col].plot(s["t"], s["safe"][:, j], color=st["color"], lw=0.6, alpha=0.5)
+            ax[2, col].plot(s["t"], -s["safe"][:, j], color=st["color"], lw=0.6, alpha=0.5)
+        ax[0, col].set_title(name)
+        ax[0, col].set_ylabel("position (rad)")
+        ax[1, col].set_ylabel("velocity (rad/s)")
+        ax[2, col].set_ylabel("torque (N*m); thin: +-safe bound")
+    for s, lab, st in styles:
+        ax[0, 3].plot(s["t"], s["roll"], **st)
+        ax[1, 3].plot(s["t"], s["pitch"], **st)
+        ax[2, 3].plot(s["t"], s["z"], **st)
+        ax[2, 3].plot(s["t"], s["foot"].max(axis=1), color=st["color"], lw=0.8, alpha=0.6)
+    ax[0, 3].set_title("posture / height")
+    ax[0, 3].set_ylabel("roll (rad)")
+    ax[1, 3].set_ylabel("pitch (rad)")
+    ax[2, 3].set_ylabel("base (thick) / foot (thin) height (m)")
+    for x in ax[2]:
+        x.set_xlabel("time (s)")
+    ax[0, 0].legend(loc="best")
+    fig.suptitle(title)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return path
