@@ -63,6 +63,9 @@ class ActuatorParams:
         pulleys: pulley radii by name, m.
         sources: provenance string per ``section.key``.
         path: file the parameters were read from (None if built in code).
+        effects: effects added by the model-validation workbench (``[[effects]]`` tables), each
+            ``{"name", "joint", "params": {name: value}, "units": {...}, "sources": {...}}``; the
+            workbench (``legged_tendon.sysid``) checks names and parameters against its effect registry.
     """
 
     robot: str
@@ -86,6 +89,7 @@ class ActuatorParams:
     pulleys: dict[str, float] = field(default_factory=dict)
     sources: dict[str, str] = field(default_factory=dict)
     path: Path | None = None
+    effects: tuple[dict[str, Any], ...] = ()
 
     def __post_init__(self) -> None:
         for name in ("k", "coupling_block", "lam", "r_m", "peak_torque", "max_speed", "power_limit"):
@@ -207,8 +211,37 @@ def _check_pulley_ratios(p: ActuatorParams, where: str) -> None:
                 _fail(where, f"ratios.k[{j}] = {p.k[j]} disagrees with the {name} pulley radii ({kk:.6g})")
 
 
+def _unpack_effects(doc: dict, where: str) -> tuple[dict[str, Any], ...]:
+    """The optional ``[[effects]]`` tables: name, joint and {value, unit, source} parameters."""
+    raw = doc.get("effects", [])
+    if not isinstance(raw, list) or not all(isinstance(e, dict) for e in raw):
+        _fail(where, "[[effects]] must be an array of tables (write each effect as an [[effects]] table)")
+    out = []
+    for i, entry in enumerate(raw):
+        tag = f"[[effects]] #{i + 1}"
+        name, joint = entry.get("name"), entry.get("joint")
+        if not isinstance(name, str) or not name.isidentifier():
+            _fail(where, f"{tag}: 'name' must be an effect name (identifier), got {name!r}")
+        if not isinstance(joint, str) or not joint:
+            _fail(where, f"{tag} ({name}): 'joint' must be a joint name, got {joint!r}")
+        params, units, sources = {}, {}, {}
+        for key, val in entry.items():
+            if key in ("name", "joint"):
+                continue
+            if not isinstance(val, dict) or "value" not in val or "source" not in val or set(val) - {"value", "unit", "source"}:
+                _fail(where, f"{tag} ({name}).{key} must be a table {{value = ..., unit = ..., source = ...}}")
+            v = val["value"]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                _fail(where, f"{tag} ({name}).{key} value must be a finite number, got {v!r}")
+            params[key], units[key], sources[key] = float(v), str(val.get("unit", "")), str(val["source"])
+        if not params:
+            _fail(where, f"{tag} ({name}): no parameters")
+        out.append({"name": name, "joint": joint, "params": params, "units": units, "sources": sources})
+    return tuple(out)
+
+
 def _unpack(doc: dict, where: str) -> tuple[dict[str, dict[str, Any]], dict[str, str]]:
-    known_top = set(_SCHEMA) | {"schema_version", "robot"}
+    known_top = set(_SCHEMA) | {"schema_version", "robot", "effects"}
     for key in doc:
         if key not in known_top:
             _fail(where, f"unknown section or key {key!r} (known: {sorted(known_top)})")
@@ -291,4 +324,5 @@ def load_actuator_params(path: str | Path) -> ActuatorParams:
         pulleys={k: float(x) for k, x in v["pulleys"].items()},
         sources=sources,
         path=path,
+        effects=_unpack_effects(doc, str(path)),
     )

@@ -193,9 +193,10 @@ def main(argv: list[str] | None = None) -> int:
     for n in args.envs:
         print(f"[bench] {args.task} envs={n} device={args.device} ...", file=sys.stderr, flush=True)
         rows.append(bench_size(args.task, n, args.device, args.steps, args.ppo_iters))
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(rows, f, indent=2)
+        print(format_table(rows[-1:]), flush=True)  # each size as soon as it is measured
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(rows, f, indent=2)
     print(format_table(rows))
     return 0
 
