@@ -1,0 +1,251 @@
+"""Turn a measurement Log into what the actuator-domain replay needs (:class:`ReplayData`).
+
+* **Alignment.** A declared sensor delay (``meta["sensor_pipeline"]["delay_s"]`` or
+  ``ReplayConfig.sensor_delay``) means a measurement logged at tick t was taken at t - delay. The
+  physics inputs and the measured outputs are shifted back by it (whole samples); the command is not.
+  The last delay samples (and the first sample) are not valid.
+* **Controller view.** The clip bound is recomputed from the channels exactly as logged (what the
+  controller saw at each tick), with the previously logged applied torque.
+* **State estimate.** ``velocity="logged"`` uses q and qd as logged; ``"offline"`` (default) smooths q
+  and re-derives qd from it with a zero-phase Savitzky-Golay filter (cubic, window ``sg_window_s``):
+  no lag of a real-time velocity filter, and less encoder noise in the inputs of the effects (an
+  errors-in-variables bias otherwise). The measured encoder error uses the raw q.
+* **Split.** Blocks of ``block_s`` seconds; every ``round(1 / holdout_fraction)``-th block is held out.
+* **Derived channel.** enc_err = m_pos - A^T q (rad, motor side): what the motor encoders read beyond
+  the rigid transmission (tendon stretch, slack, backlash, coupling error).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy.signal import savgol_filter
+
+from legged_tendon.assets.actuator_params import ActuatorParams
+from legged_tendon.kernels.transmission_ref import joint_to_motor_pos
+from legged_tendon.measurements import Log, LogError, validate_log
+from legged_tendon.sysid.bound import controller_bound
+from legged_tendon.sysid.chain import ELASTIC, OUTPUTS, ChainInputs
+from legged_tendon.sysid.phases import phase_labels
+
+REQUIRED = ("q", "qd", "m_pos", "tau_cmd")
+SG_ORDER = 3  # polynomial order of the offline Savitzky-Golay state estimate
+VELOCITY = ("logged", "offline")
+
+
+@dataclass(frozen=True)
+class ReplayConfig:
+    """How a log is replayed through the actuator chain.
+
+    Attributes:
+        velocity: "logged" or "offline" (see module doc).
+        elastic: encoder convention "none" | "residual" | "stretch"; None = the log's
+            ``conventions["tendon_stretch"]``, else "none" (theta_m = A^T q, the schema's convention).
+        sensor_delay: s; None = the log's ``sensor_pipeline.delay_s``, else 0.
+        clip_mode: bound mode of the controller's clip (None = the parameter file's).
+        holdout_fraction: share of blocks held out (0 < f <= 0.5).
+        block_s: block length of the split, s.
+        sg_window_s: Savitzky-Golay window for the offline velocity, s.
+        channels: output channels to use when present (subset of tau_m, tau_j, enc_err).
+    """
+
+    velocity: str = "offline"
+    elastic: str | None = None
+    sensor_delay: float | None = None
+    clip_mode: str | None = None
+    holdout_fraction: float = 1.0 / 3.0
+    block_s: float = 0.25
+    sg_window_s: float = 0.02
+    channels: tuple[str, ...] = OUTPUTS
+
+    def __post_init__(self) -> None:
+        if self.velocity not in VELOCITY:
+            raise ValueError(f"velocity: expected one of {VELOCITY}, got {self.velocity!r}")
+        if self.elastic is not None and self.elastic not in ELASTIC:
+            raise ValueError(f"elastic: expected one of {ELASTIC}, got {self.elastic!r}")
+        if self.sensor_delay is not None and not 0 <= self.sensor_delay < 1.0:
+            raise ValueError(f"sensor_delay: expected 0 <= delay < 1 s, got {self.sensor_delay}")
+        if not 0 < self.holdout_fraction <= 0.5:
+            raise ValueError(f"holdout_fraction: expected 0 < f <= 0.5, got {self.holdout_fraction}")
+        if not self.block_s > 0:
+            raise ValueError(f"block_s: expected > 0 s, got {self.block_s}")
+        bad = [c for c in self.channels if c not in OUTPUTS]
+        if bad or not self.channels:
+            raise ValueError(f"channels: expected a non-empty subset of {OUTPUTS}, got {self.channels}")
+
+
+@dataclass
+class ReplayData:
+    """A log prepared for the replay.
+
+    Attributes:
+        log: the source log.
+        params: actuator parameters used.
+        config: the replay configuration.
+        inputs: chain inputs (physics view, aligned).
+        measured: channel -> (T, D) measured outputs, aligned.
+        valid: (T,) samples usable for comparison.
+        train, held: (T,) masks of the two splits (both within ``valid``).
+        phases: (T,) phase names.
+        bound: recomputed controller bound {"tau_m_bound", "tau_j_safe"} (T, D), controller view.
+        delay_samples: the sensor delay in samples.
+        q_meas, qd_meas: joint position and velocity as logged, aligned (before the state estimate).
+        sigma: channel -> (D,) noise scale per column (set by the model: inf = column unused).
+    """
+
+    log: Log
+    params: ActuatorParams
+    config: ReplayConfig
+    inputs: ChainInputs
+    measured: dict[str, np.ndarray]
+    valid: np.ndarray
+    train: np.ndarray
+    held: np.ndarray
+    phases: np.ndarray
+    bound: dict[str, np.ndarray]
+    delay_samples: int
+    q_meas: np.ndarray | None = None
+    qd_meas: np.ndarray | None = None
+    sigma: dict[str, np.ndarray] = field(default_factory=dict)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return self.inputs.joint_names
+
+    @property
+    def channels(self) -> tuple[str, ...]:
+        return tuple(self.measured)
+
+    def mask(self, split: str) -> np.ndarray:
+        """Sample mask of "train", "held" or "all" (valid samples)."""
+        if split == "train":
+            return self.train
+        if split == "held":
+            return self.held
+        if split == "all":
+            return self.valid
+        raise ValueError(f"split: expected 'train', 'held' or 'all', got {split!r}")
+
+
+def _shift_back(x: np.ndarray, n: int) -> np.ndarray:
+    """y[t] = x[t + n] (the last n samples repeat the last value)."""
+    if n == 0:
+        return x.copy()
+    return np.concatenate([x[n:], np.repeat(x[-1:], n, axis=0)], axis=0)
+
+
+def _sensor_delay(log: Log, cfg: ReplayConfig) -> float:
+    if cfg.sensor_delay is not None:
+        return float(cfg.sensor_delay)
+    sp = log.meta.get("sensor_pipeline") or {}
+    d = sp.get("delay_s", 0.0) if isinstance(sp, dict) else 0.0
+    if isinstance(d, bool) or not isinstance(d, (int, float)) or not 0 <= d < 1:
+        raise LogError(f"metadata sensor_pipeline.delay_s must be a number in [0, 1) s, got {d!r}")
+    return float(d)
+
+
+def _elastic(log: Log, cfg: ReplayConfig) -> str:
+    if cfg.elastic is not None:
+        return cfg.elastic
+    conv = (log.meta.get("conventions") or {}).get("tendon_stretch", "none")
+    if conv not in ELASTIC:
+        raise LogError(f"metadata conventions.tendon_stretch must be one of {ELASTIC}, got {conv!r}")
+    return conv
+
+
+def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfig(), source: str = "") -> ReplayData:
+    """Validate a log and prepare it for the actuator-domain replay.
+
+    Raises:
+        LogError: the log is malformed, lacks a needed channel, or does not fit the robot.
+    """
+    src = source or str(log.meta.get("source", "log"))
+    validate_log(log, required=list(REQUIRED), source=src)
+    outs = [c for c in config.channels if c in ("tau_m", "tau_j") and c in log] + (
+        ["enc_err"] if "enc_err" in config.channels else [])
+    if not any(c in log for c in ("tau_m", "tau_j")):
+        raise LogError(f"{src}: the replay needs a measured torque: channel 'tau_m' (current sensing) or 'tau_j' "
+                       "(joint torque) is missing")
+    D = log.num_joints
+    M = params.joints_per_leg
+    if D % M:
+        raise LogError(f"{src}: {D} joints do not fit robot {params.robot!r} with {M} joints per leg")
+    if log.num_samples < 50:
+        raise LogError(f"{src}: {log.num_samples} samples are too few for a replay (need >= 50)")
+    dt = 1.0 / log.rate_hz
+    n = round(_sensor_delay(log, config) / dt)
+    elastic = _elastic(log, config)
+    L = D // M
+    A = params.torque_map()
+    raw = {k: log[k] for k in ("q", "qd", "m_pos", "tau_cmd")}
+    tau_m_raw = log["tau_m"] if "tau_m" in log else np.clip(raw["tau_cmd"], -params.peak_torque.max(),
+                                                             params.peak_torque.max())
+    tau_prev = np.vstack([tau_m_raw[:1], tau_m_raw[:-1]])
+    bound = controller_bound(params, raw["q"], raw["qd"], raw["m_pos"], tau_prev, config.clip_mode)
+    q_meas = _shift_back(raw["q"], n)
+    qd_meas = _shift_back(raw["qd"], n)
+    q, qd = state_estimate(q_meas, qd_meas, dt, config)
+    inputs = ChainInputs.build(params, tau_cmd=raw["tau_cmd"], bound=bound["tau_m_bound"], q=q, qd=qd, dt=dt,
+                               joint_names=log.joint_names, elastic=elastic)
+    measured: dict[str, np.ndarray] = {}
+    for c in outs:
+        if c == "enc_err":
+            m_pos = _shift_back(raw["m_pos"], n)
+            measured[c] = m_pos - joint_to_motor_pos(q_meas, A, L)
+        else:
+            measured[c] = _shift_back(log[c], n)
+    T = log.num_samples
+    valid = np.ones(T, dtype=bool)
+    valid[0] = False
+    if n:
+        valid[T - n:] = False
+    t = log.time - log.time[0]
+    period = max(2, round(1.0 / config.holdout_fraction))
+    block = np.floor(t / config.block_s).astype(np.int64)
+    held = valid & (block % period == period - 1)
+    train = valid & ~held
+    if train.sum() < 20 or held.sum() < 20:
+        raise LogError(f"{src}: log of {log.duration:.3g} s is too short for a training and a held-out split "
+                       f"with {config.block_s:g} s blocks")
+    contact = log.channels.get("contact")
+    vz = log["base_lin_vel"][:, 2] if "base_lin_vel" in log else None
+    phases = phase_labels(contact, vz if contact is not None else np.zeros(T), dt)
+    return ReplayData(log=log, params=params, config=config, inputs=inputs, measured=measured, valid=valid,
+                      train=train, held=held, phases=phases,
+                      bound={"tau_m_bound": bound["tau_m_bound"], "tau_j_safe": bound["tau_j_safe"]},
+                      delay_samples=n, q_meas=q_meas, qd_meas=qd_meas)
+
+
+def state_estimate(q_meas: np.ndarray, qd_meas: np.ndarray, dt: float, config: ReplayConfig
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """(q, qd) the effects see: as logged, or the offline Savitzky-Golay estimate (see module doc)."""
+    if config.velocity != "offline":
+        return q_meas, qd_meas
+    win = max(SG_ORDER + 2, round(config.sg_window_s / dt) | 1)
+    q = savgol_filter(q_meas, win, SG_ORDER, deriv=0, axis=0, mode="interp")
+    qd = savgol_filter(q_meas, win, SG_ORDER, deriv=1, delta=dt, axis=0, mode="interp")
+    return q, qd
+
+
+def input_noise(data: ReplayData) -> tuple[np.ndarray, np.ndarray]:
+    """Noise scale of the logged joint position and velocity per column (rad, rad/s), from fifth
+    differences (the motion barely enters them at a control rate)."""
+    from legged_tendon.sysid.model import robust_sigma
+
+    v = data.valid
+    return robust_sigma(data.q_meas[v], order=5), robust_sigma(data.qd_meas[v], order=5)
+
+
+def perturbed(data: ReplayData, rng: np.random.Generator, scale: float = 1.0, window: float = 1.0) -> ReplayData:
+    """A copy whose physics inputs are re-estimated from the logged q (and qd) plus extra Gaussian
+    noise of ``scale`` times their estimated noise (a SIMEX replicate), optionally with the offline
+    estimator's window scaled by ``window``; outputs, bound, masks and noise scales are shared."""
+    sq, sqd = input_noise(data)
+    q_meas = data.q_meas + scale * sq * rng.standard_normal(data.q_meas.shape)
+    qd_meas = data.qd_meas + scale * sqd * rng.standard_normal(data.qd_meas.shape)
+    cfg = data.config if window == 1.0 else replace(data.config, sg_window_s=data.config.sg_window_s * window)
+    q, qd = state_estimate(q_meas, qd_meas, data.inputs.dt, cfg)
+    inputs = ChainInputs.build(data.params, tau_cmd=data.inputs.tau_cmd, bound=data.inputs.bound, q=q, qd=qd,
+                               dt=data.inputs.dt, joint_names=data.joint_names, elastic=data.inputs.elastic)
+    return replace(data, inputs=inputs, q_meas=q_meas, qd_meas=qd_meas)

@@ -1,0 +1,44 @@
+"""The effect library: physical effects as composable pieces of the actuator chain.
+
+Built-in effects (name: stage, column kind):
+
+=========================  ============  ======  ===========================================
+name                       stage         column  parameters
+=========================  ============  ======  ===========================================
+delay                      command       motor   d (s)
+motor_lag                  command       motor   T_m (s)
+dead_zone                  command       motor   delta (N*m)
+current_saturation         motor         motor   rho (1)
+torque_speed_saturation    motor         motor   g (s/rad)
+coupling_error             transmission  joint   dJ_0, dJ_1, dJ_2 (1)
+asymmetric_efficiency      transmission  joint   mu_f, mu_b (1)
+capstan_friction           transmission  joint   mu (1), tau_pre (N*m)
+coulomb_viscous            joint         joint   F_c (N*m), b (N*m*s/rad)
+stribeck                   joint         joint   F_c, dF (N*m), v_s (rad/s), b (N*m*s/rad)
+sensor_offset_scale        sensor        joint   scale (1), offset (N*m)
+tendon_stiffness           encoder       motor   s (1)
+tendon_slack               encoder       motor   s_len (m)
+backlash                   encoder       motor   b (rad)
+=========================  ============  ======  ===========================================
+
+Register your own with :func:`register_effect` (see :mod:`legged_tendon.sysid.effects.registry`).
+"""
+
+from legged_tendon.sysid.effects.base import STAGES, Effect, EffectError, EffectInstance, Evidence, Param
+from legged_tendon.sysid.effects.command import DeadZone, Delay, MotorLag
+from legged_tendon.sysid.effects.friction import CoulombViscous, Stribeck
+from legged_tendon.sysid.effects.registry import effect_names, get_effect, register_effect, unregister_effect
+from legged_tendon.sysid.effects.saturation import CurrentSaturation, TorqueSpeedSaturation
+from legged_tendon.sysid.effects.sensor import SensorOffsetScale
+from legged_tendon.sysid.effects.tendon import Backlash, TendonSlack, TendonStiffness
+from legged_tendon.sysid.effects.transmission import AsymmetricEfficiency, CapstanFriction, CouplingError
+
+BUILTIN = (Delay, MotorLag, DeadZone, CurrentSaturation, TorqueSpeedSaturation, CouplingError,
+           AsymmetricEfficiency, CapstanFriction, CoulombViscous, Stribeck, SensorOffsetScale, TendonStiffness,
+           TendonSlack, Backlash)
+for _cls in BUILTIN:
+    if _cls.name not in effect_names():
+        register_effect(_cls)
+
+__all__ = ["BUILTIN", "STAGES", "Effect", "EffectError", "EffectInstance", "Evidence", "Param", "effect_names",
+           "get_effect", "register_effect", "unregister_effect"]

@@ -1,0 +1,298 @@
+"""One command, one report: compare -> diagnose -> add -> refit -> export, as HTML with PNG plots.
+
+``run_report`` reads the log and the parameter file, runs :func:`.workflow.run_loop`, writes the
+fitted parameters into a copy of ``actuators.toml`` (``actuators_fitted.toml``) with the suggested
+domain-randomisation ranges (``dr_ranges.toml``), and writes ``index.html`` plus its figures into the
+output folder. Progress goes to the ``progress`` callable (the CLI prints it on stderr).
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from legged_tendon.assets.actuator_params import ActuatorParams, load_actuator_params
+from legged_tendon.assets.robot_params import robot_dir
+from legged_tendon.measurements import Log, read_log
+from legged_tendon.sysid import plots
+from legged_tendon.sysid.compare import CompareResult
+from legged_tendon.sysid.data import REQUIRED, ReplayConfig
+from legged_tendon.sysid.diagnose import Diagnosis
+from legged_tendon.sysid.export import dr_ranges, export_params, instances_from_params, report_id, write_dr_ranges
+from legged_tendon.sysid.replay import ActuatorBackend
+from legged_tendon.sysid.workflow import LoopResult, run_loop
+
+CSS = """body{font-family:sans-serif;max-width:1000px;margin:2em auto;color:#222;font-size:14px}
+table{border-collapse:collapse;margin:.6em 0}td,th{border:1px solid #ccc;padding:2px 7px;font-size:12px;text-align:right}
+th{background:#eee}td.l,th.l{text-align:left}h2{border-bottom:2px solid #446;margin-top:1.6em}
+.ok{color:#161}.bad{color:#a11}img{max-width:100%;border:1px solid #ddd;margin:.3em 0}.small{color:#666;font-size:12px}"""
+
+
+@dataclass
+class ReportResult:
+    """What ``run_report`` produced."""
+
+    index: Path
+    loop: LoopResult
+    params_out: Path | None
+    dr_out: Path | None
+    figures: list[Path]
+    seconds: float
+
+
+def load_params(robot: str, params_path: str | Path | None) -> ActuatorParams:
+    """The parameter file given, or the robot's ``resources/robots/<robot>/actuators.toml``."""
+    path = Path(params_path) if params_path else robot_dir(robot) / "actuators.toml"
+    if not params_path and not robot_dir(robot).is_dir():
+        raise FileNotFoundError(f"unknown robot {robot!r}: no folder {robot_dir(robot)}")
+    return load_actuator_params(path)
+
+
+def read_replay_log(path: str | Path) -> Log:
+    """Read a log for the actuator-domain replay (LogError with a one-line reason)."""
+    return read_log(path, required=list(REQUIRED))
+
+
+def _t(rows: list[list], head: list[str], left: int = 1) -> str:
+    h = "".join(f"<th class='l'>{html.escape(x)}</th>" if i < left else f"<th>{html.escape(x)}</th>"
+                for i, x in enumerate(head))
+    body = ""
+    for r in rows:
+        body += "<tr>" + "".join(f"<td class='l'>{x}</td>" if i < left else f"<td>{x}</td>" for i, x in enumerate(r)) + "</tr>"
+    return f"<table><tr>{h}</tr>{body}</table>"
+
+
+def _f(x: float, fmt: str = ".1f") -> str:
+    return "-" if x is None or not np.isfinite(x) else format(x, fmt)
+
+
+def _compare_rows(before: CompareResult, after: CompareResult) -> list[list]:
+    rows = []
+    for r in before.channel_table():
+        if r["split"] != "held":
+            continue
+        ch = r["channel"]
+        tr0 = before.fit(ch, split="train")
+        tr1, he1 = after.fit(ch, split="train"), after.fit(ch, split="held")
+        rms1 = next(x["rms"] for x in after.channel_table() if x["channel"] == ch and x["split"] == "held")
+        unit = before.prediction.units.get(ch, "")
+        rows.append([ch, _f(tr0), _f(r["fit"]), f"{r['rms']:.3g} {unit}", _f(tr1), _f(he1), f"{rms1:.3g} {unit}"])
+    return rows
+
+
+def _phase_rows(res: CompareResult) -> list[list]:
+    phases = sorted({r["phase"] for r in res.rows if r["phase"] != "all"})
+    if not phases:
+        return []
+    rows = []
+    for ch in res.prediction.measured:
+        rows.append([ch] + [_f(res.fit(ch, phase=p)) if any(r["phase"] == p and r["channel"] == ch and r["split"] == "held"
+                                                          and r["joint"] == "all" for r in res.rows) else "-" for p in phases])
+    return [["phase"] + phases] + rows
+
+
+def _diag_html(diag: Diagnosis, k: int, out: Path, figs: list[Path], top: int = 10) -> str:
+    rows = []
+    for i, c in enumerate(diag.candidates[:top]):
+        th = c.theta if c.theta is not None else c.theta0
+        par = ", ".join(f"{n}={v:.4g}" for n, v in c.effect.to_dict(th).items()) if th is not None else ""
+        sig = "<span class='ok'>yes</span>" if c.significant else "no"
+        rows.append([f"{i + 1}. {html.escape(c.label)}", sig, f"{c.stat:.1f}", f"{c.p_adjusted:.2g}",
+                     f"{100 * c.reduction:.1f} %", _f(c.score, ".0f") if c.significant else "-", html.escape(par)])
+    s = _t(rows, ["effect@joint", "significant", "test statistic", "p (Holm)", "residual removed", "score",
+                  "quick-fit parameters"])
+    s += (f"<p class='small'>{len(diag.significant)} of {len(diag.candidates)} (effect, joint) tests significant at "
+          f"family-wise alpha = {diag.alpha:g}; score = fitted reduction of the weighted RSS - p ln N "
+          f"(N = {diag.n_residuals}).</p>")
+    fr = out / f"ranking_{k}.png"
+    figs.append(plots.ranking(diag, fr))
+    s += f"<img src='{fr.name}'>"
+    for i, c in enumerate(diag.candidates[:3]):
+        if c.evidence is None:
+            continue
+        fp = out / f"evidence_{k}_{i + 1}.png"
+        figs.append(plots.evidence(c.evidence, fp, title=f"{c.label}: {c.evidence.statistic}"))
+        s += f"<p><b>{i + 1}. {html.escape(c.label)}</b>: {html.escape(c.evidence.text)}</p><img src='{fp.name}'>"
+    fl = diag.flagged_alarms
+    if fl:
+        worst = min(fl, key=lambda a: min(a.lb_p, a.xcorr_p))
+        s += (f"<p class='bad'>Alarm: {len(fl)} residual column(s) are not white or correlate with an input "
+              f"(worst {worst.channel}[{worst.joint}]: Ljung-Box p = {worst.lb_p:.2g}, corr with {worst.xcorr_input} "
+              f"= {worst.xcorr:+.2f} at lag {worst.xcorr_lag}) - something is still missing.</p>")
+    else:
+        s += "<p class='ok'>No alarm: every residual column is white (Ljung-Box) and uncorrelated with the inputs.</p>"
+    return s
+
+
+def _worst_column(res: CompareResult) -> tuple[str, int]:
+    worst, key = None, None
+    names = list(res.prediction.joint_names)
+    for r in res.rows:
+        if r["split"] == "held" and r["phase"] == "all" and r["joint"] != "all":
+            # residual relative to the channel's own best column
+            v = r["rms"]
+            ch_rms = [x["rms"] for x in res.rows if x["channel"] == r["channel"] and x["split"] == "held"
+                      and x["phase"] == "all" and x["joint"] != "all"]
+            rel = v / max(np.median(ch_rms), 1e-300)
+            if worst is None or rel > worst:
+                worst, key = rel, (r["channel"], names.index(r["joint"]))
+    return key
+
+
+def run_report(log_path: str | Path, robot: str, out_dir: str | Path, *, params_path: str | Path | None = None,
+               config: ReplayConfig | None = None, max_effects: int = 3, alpha: float = 0.01,
+               progress: Callable[[str], None] | None = None, overwrite: bool = False) -> ReportResult:
+    """Run the whole loop on a log and write the report; see the module doc."""
+    t_start = time.perf_counter()
+    config = config or ReplayConfig()
+    say = (lambda s: progress(f"[{time.perf_counter() - t_start:6.1f} s] {s}")) if progress else (lambda s: None)
+    out = Path(out_dir)
+    if out.exists() and any(out.iterdir()) and not overwrite:
+        raise FileExistsError(f"output folder {out} is not empty (pass --overwrite to reuse it)")
+    out.mkdir(parents=True, exist_ok=True)
+    say(f"reading {log_path}")
+    log = read_replay_log(log_path)
+    params = load_params(robot, params_path)
+    if log.meta.get("robot") != robot:
+        say(f"note: log robot {log.meta.get('robot')!r} differs from --robot {robot!r}")
+    base = instances_from_params(params, log.joint_names)
+    say(f"{log.num_samples} samples at {log.rate_hz:g} Hz, {log.num_joints} joints; "
+        f"{len(base)} effect(s) already in the parameter file")
+    model = ActuatorBackend(params, base, config).model(log, source=str(log_path))
+    say("comparing the model with the measurements")
+    loop = run_loop(model, max_effects=max_effects, alpha=alpha, progress=say)
+    rid = report_id()
+    figs: list[Path] = []
+    params_out = dr_out = None
+    last = [s for s in loop.accepted if s.fit is not None]
+    estimates = last[-1].fit.estimates if last else []
+    if loop.model.instances:
+        say("exporting fitted parameters")
+        params_out, _ = export_params(params, loop.model.instances, estimates, log.joint_names,
+                                      out / "actuators_fitted.toml", rid=rid, overwrite=True)
+        dr_out = write_dr_ranges(dr_ranges(estimates), out / "dr_ranges.toml", rid)
+    say("writing figures")
+    dt = 1.0 / log.rate_hz
+    p0, p1 = loop.initial.prediction, loop.final.prediction
+    ch, j = _worst_column(loop.initial)
+    span = min(2.0, 0.5 * log.duration)
+    t0 = _busy_window(p0, ch, j, dt, span)
+    figs.append(plots.timeseries(p0, ch, j, out / "compare_nominal.png", t0, span, dt,
+                                 title=f"nominal model: {ch}[{p0.joint_names[j]}] (held-out fit {loop.initial.fit(ch, p0.joint_names[j]):.1f} %)"))
+    figs.append(plots.timeseries(p0, ch, j, out / "compare_final.png", t0, span, dt,
+                                 title=f"{ch}[{p0.joint_names[j]}]: nominal vs fitted model", other=p1,
+                                 other_label="fitted model"))
+    for c in p0.measured:
+        figs.append(plots.fit_bars([("nominal", loop.initial), ("fitted", loop.final)], c, out / f"fit_{c}.png"))
+    figs.append(plots.waterfall(loop.ladder, out / "waterfall.png"))
+    say("writing index.html")
+    index = out / "index.html"
+    index.write_text(_html(log_path, log, robot, params, loop, rid, figs, out, params_out, dr_out, estimates, config))
+    secs = time.perf_counter() - t_start
+    say(f"done: {index}")
+    return ReportResult(index, loop, params_out, dr_out, figs, secs)
+
+
+def _busy_window(pred, ch: str, j: int, dt: float, span: float) -> float:
+    """Start time of the window with the largest residual energy (2 s windows)."""
+    r = (pred.measured[ch][:, j] - pred.predicted[ch][:, j]) ** 2
+    n = max(1, int(span / dt))
+    c = np.convolve(r, np.ones(n), mode="valid")
+    return float(np.argmax(c) * dt) if c.size else 0.0
+
+
+def _html(log_path, log: Log, robot: str, params: ActuatorParams, loop: LoopResult, rid: str, figs, out: Path,
+          params_out, dr_out, estimates, config: ReplayConfig) -> str:
+    e = html.escape
+    s = [(f"<!doctype html><html><head><meta charset='utf-8'><title>legged_tendon workbench report {rid}</title>"
+          f"<style>{CSS}</style></head><body>")]
+    s.append(f"<h1>Model-validation report</h1><p class='small'>{rid} &middot; log <code>{e(str(log_path))}</code> "
+             f"&middot; robot <b>{e(robot)}</b> &middot; parameters <code>{e(str(params.path))}</code></p>")
+    s.append(f"<p>{log.num_samples} samples at {log.rate_hz:g} Hz ({log.duration:.2f} s), {log.num_joints} joints, "
+             f"source: {e(str(log.meta.get('source', '?')))}. Replay: velocity {config.velocity}, encoder convention "
+             f"{e(loop.model.data.inputs.elastic)}, sensor delay {loop.model.data.delay_samples} sample(s), split "
+             f"{config.block_s:g} s blocks with {100 * config.holdout_fraction:.0f} % held out.</p>")
+    s.append("<h2>1. Compare</h2><p>Fit % = 100 (1 - ||y - yhat|| / ||y - mean y||), all joints stacked.</p>")
+    s.append(_t(_compare_rows(loop.initial, loop.final),
+                ["channel", "nominal: train", "nominal: held-out", "held-out RMS", "fitted: train", "fitted: held-out",
+                 "held-out RMS"]))
+    pr = _phase_rows(loop.initial)
+    if pr:
+        s.append("<p>Held-out fit % per phase (nominal model):</p>" + _t(pr[1:], pr[0]))
+    for c in loop.initial.checks:
+        s.append(f"<p class='small'>Check: the clip bound {c['name']} recomputed from the logged states matches the "
+                 f"logged one with fit {c['fit']:.2f} % (max |difference| {c['max_abs_diff']:.3g} N*m).</p>")
+    s.append("<img src='compare_nominal.png'>")
+    for c in loop.initial.prediction.measured:
+        s.append(f"<img src='fit_{c}.png'>")
+    for k, it in enumerate(loop.iterations):
+        s.append(f"<h2>2.{k + 1} Diagnose (round {k + 1})</h2>")
+        s.append(_diag_html(it.diagnosis, k + 1, out, figs))
+        for st in it.tried:
+            verdict = "<span class='ok'>accepted</span>" if st.accepted else "<span class='bad'>rejected</span>"
+            s.append(f"<h3>Add and refit: {e(st.label)} ({verdict})</h3>")
+            if st.fit is not None:
+                rows = [[e(x.name), f"{x.value:.5g}", e(x.unit), f"[{x.ci[0]:.5g}, {x.ci[1]:.5g}]", e(x.ci_method),
+                         "yes" if x.at_bound else ""] for x in st.fit.estimates]
+                s.append(f"<p class='small'>{e(st.fit.method)}, {st.fit.nfev} model evaluations, condition number "
+                         f"{st.fit.condition:.3g}</p>")
+                s.append(_t(rows, ["parameter", "estimate", "unit", "95 % interval", "interval", "at bound"]))
+                for w in st.fit.warnings:
+                    s.append(f"<p class='bad small'>warning: {e(w)}</p>")
+    s.append(f"<h2>3. Model ladder</h2><p>Stop: {e(loop.stop_reason)}. An effect is accepted only if the held-out "
+             "weighted RSS falls by more than 2 per added parameter.</p>")
+    chans = list(loop.initial.prediction.measured)
+    rows = []
+    for st in loop.ladder:
+        rows.append([e(st.label), "yes" if st.accepted else "no", str(st.k), f"{st.held_rms:.4g}"] +
+                    [_f(st.fit_held[c]) for c in chans] + [_f(st.d_aic, ".0f"), _f(st.d_bic, ".0f")])
+    s.append(_t(rows, ["model", "accepted", "parameters", "held-out RMS (noise units)"] +
+                [f"fit % {c} (held-out)" for c in chans] + ["dAIC", "dBIC"]))
+    s.append("<img src='waterfall.png'><img src='compare_final.png'>")
+    s.append("<h2>4. Export</h2>")
+    if params_out:
+        s.append(f"<p>Fitted parameters written to <code>{e(params_out.name)}</code> (a copy of "
+                 f"<code>{e(str(params.path))}</code>; effects in its <code>[[effects]]</code> tables, provenance "
+                 f"<code>fitted: {rid}, 95% CI [...]</code>). Suggested domain-randomisation ranges "
+                 f"(value -+ 2 x CI half-width, within the physical bounds) in <code>{e(dr_out.name)}</code>:</p>")
+        rows = [[e(r["name"]), f"{r['value']:.5g}", f"[{r['low']:.5g}, {r['high']:.5g}]", e(r["unit"])]
+                for r in dr_ranges(estimates)]
+        s.append(_t(rows, ["parameter", "estimate", "DR range", "unit"]))
+    else:
+        s.append("<p>No effect was added: nothing to export.</p>")
+    hidden = log.meta.get("hidden_effect")
+    if isinstance(hidden, dict) and hidden.get("effects") is not None:
+        s.append("<h2>Appendix: the hidden effect of this generated log</h2>")
+        if not hidden["effects"]:
+            s.append("<p>The log was generated without a hidden effect.</p>")
+        for h in hidden["effects"]:
+            rows = []
+            label = f"{h['name']}@{h['joint']}"
+            for pn, v in h["params"].items():
+                est = next((x for x in estimates if x.label == label and x.param == pn), None)
+                inside = "" if est is None else ("<span class='ok'>yes</span>" if est.contains(v) else
+                                                 "<span class='bad'>no</span>")
+                rows.append([e(f"{label}.{pn}"), f"{v:.5g}", "-" if est is None else f"{est.value:.5g}",
+                             "-" if est is None else f"[{est.ci[0]:.5g}, {est.ci[1]:.5g}]", inside])
+            s.append(_t(rows, ["parameter", "true", "fitted", "95 % interval", "true inside"]))
+    s.append("<p class='small'>legged_tendon model-validation workbench (legged_tendon.sysid).</p></body></html>")
+    return "\n".join(s)
+
+
+def summary_json(res: ReportResult) -> str:
+    """A machine-readable summary of a report (ladder, accepted effects, estimates)."""
+    loop = res.loop
+    last = [s for s in loop.accepted if s.fit is not None]
+    est = last[-1].fit.estimates if last else []
+    return json.dumps({
+        "index": str(res.index), "stop_reason": loop.stop_reason,
+        "ladder": [{"label": s.label, "accepted": s.accepted, "k": s.k, "held_rms": s.held_rms,
+                    "fit_held": s.fit_held, "d_aic": s.d_aic, "d_bic": s.d_bic} for s in loop.ladder],
+        "estimates": [{"name": x.name, "value": x.value, "ci": list(x.ci), "unit": x.unit} for x in est],
+    }, indent=1, default=float)
