@@ -83,6 +83,32 @@ def graph_vs_eager(env, steps: int = 5) -> float:
     return float((outs[0] - outs[1]).abs().max())
 
 
+def raw_physics_rate(env, steps: int) -> float:
+    """Seconds per control step of plain Newton: the same biped, solver settings and substeps in
+    separate worlds, standing under Newton's own implicit joint PD (no actuator chain, no env code),
+    graph-captured like the env's physics."""
+    import warp as wp
+
+    from legged_tendon.sim.world import RobotWorlds
+
+    w = env.worlds
+    raw = RobotWorlds(env.mjcf_path, env.num_envs, env.default_dof_pos_np, env.base_init_height, w.settings,
+                      env.wp_device, tuple(env.cfg.asset.foot_bodies), builtin_pd=(300.0, 6.0))
+    for _ in range(10):  # settle on the ground, compile
+        raw.step(None)
+    graph = None
+    if env.graph is not None:
+        with wp.ScopedCapture(device=env.wp_device) as cap:
+            raw.step(None)
+        graph = cap.graph
+    fn = (lambda: wp.capture_launch(graph)) if graph is not None else (lambda: raw.step(None))
+    sec = _rate(fn, env, steps)
+    z = float(raw.joint_q.numpy()[:, 2].mean())
+    if z < 0.6:
+        print(f"[bench] warning: raw-physics robot fell (mean base height {z:.2f} m)", file=sys.stderr)
+    return sec
+
+
 def bench_size(task: str, n: int, device: str, steps: int, ppo_iters: int) -> dict:
     import torch
     import warp as wp
@@ -97,17 +123,8 @@ def bench_size(task: str, n: int, device: str, steps: int, ppo_iters: int) -> di
     zeros = torch.zeros(n, env.num_actions, device=device)
     rand = lambda: 0.5 * torch.randn(n, env.num_actions, device=device)
     w = env.worlds
-    # raw physics: the same worlds and solver settings, substeps only (joint_f held), captured
-    raw_graph = None
-    w.step(None)
-    if env.graph is not None:
-        with wp.ScopedCapture(device=env.wp_device) as cap:
-            w.step(None)
-        raw_graph = cap.graph
-    raw = (lambda: wp.capture_launch(raw_graph)) if raw_graph is not None else (lambda: w.step(None))
-    env.reset()
     r = {"envs": n, "device": device, "build_s": build_s}
-    r["raw_s"] = _rate(raw, env, steps)
+    r["raw_s"] = raw_physics_rate(env, steps)
     env.reset()
     r["step_zero_s"] = _rate(lambda: env.step(zeros), env, steps)
     env.reset()

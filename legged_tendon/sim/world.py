@@ -71,12 +71,14 @@ class RobotWorlds:
         foot_bodies: body label patterns of the feet (contact sensing).
         floor_name: name of the MJCF floor geom to ignore (the scene adds one ground plane).
         ground_friction: friction coefficient of the ground plane (None: Newton's default).
+        builtin_pd: (stiffness N*m/rad, damping N*m*s/rad) to hold the default pose with Newton's own
+            implicit joint PD (MuJoCo position actuators) instead of joint_f: a physics-only baseline.
     """
 
     def __init__(self, mjcf: str | Path, num_envs: int, default_joint_q: np.ndarray, base_height: float,
                  settings: SimSettings = SimSettings(), device: Any = None,
                  foot_bodies: tuple[str, ...] = ("*left_foot", "*right_foot"), floor_name: str = "floor",
-                 ground_friction: float | None = None):
+                 ground_friction: float | None = None, builtin_pd: tuple[float, float] | None = None):
         import newton
         from newton.sensors import SensorContact
 
@@ -96,6 +98,14 @@ class RobotWorlds:
         robot.joint_q[:3] = [0.0, 0.0, float(base_height)]
         robot.joint_q[3:7] = [0.0, 0.0, 0.0, 1.0]
         robot.joint_q[7:] = [float(x) for x in default_joint_q]
+        if builtin_pd is not None:
+            from newton import JointTargetMode
+
+            for i in range(6, robot.joint_dof_count):
+                robot.joint_target_mode[i] = int(JointTargetMode.POSITION)
+                robot.joint_target_ke[i] = float(builtin_pd[0])
+                robot.joint_target_kd[i] = float(builtin_pd[1])
+            robot.joint_target_q[7:] = [float(x) for x in default_joint_q]
         self.robot_mass = float(sum(robot.body_mass))
         scene = newton.ModelBuilder()
         newton.solvers.SolverMuJoCo.register_custom_attributes(scene)
