@@ -73,7 +73,8 @@ def test_observation_groups_and_widths(env, cfg):
     assert tuple(obs["policy"].shape) == (N, policy_w)
     assert tuple(obs["critic"].shape) == (N, critic_w)
     assert obs["policy"].dtype == torch.float32
-    assert env.get_observations() is obs
+    again = env.get_observations()
+    assert again is not obs and torch.equal(again["policy"], obs["policy"]) and torch.equal(again["critic"], obs["critic"])
 
 
 def test_critic_observation_layout(env, cfg):
@@ -304,3 +305,20 @@ def test_joint_f_carries_tau_j(env):
     assert not jf[:, :6].any()
     assert torch.equal(jf[:, 6:], env.act["tau_j"])
     assert env.act["tau_j"].abs().max() > 0
+
+
+def test_returned_observations_are_not_overwritten_by_the_next_step(env):
+    """rsl_rl's PPO keeps the observation TensorDict of step t while stepping to t+1: the env must
+    hand out copies, not its in-place buffers."""
+    import torch
+
+    env.reset()
+    obs0 = env.get_observations()
+    snap0 = obs0["policy"].clone()
+    obs1, rew1, done1, _ = env.step(0.5 * torch.ones(env.num_envs, env.num_actions))
+    snap1, rew_snap = obs1["critic"].clone(), rew1.clone()
+    env.step(-0.5 * torch.ones(env.num_envs, env.num_actions))
+    assert torch.equal(obs0["policy"], snap0)
+    assert torch.equal(obs1["critic"], snap1)
+    assert torch.equal(rew1, rew_snap)
+    assert not torch.equal(env.obs_buf["critic"], snap1)

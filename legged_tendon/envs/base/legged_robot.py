@@ -291,8 +291,8 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
 
     # ------------------------------------------------------------------ VecEnv API
     def get_observations(self) -> TensorDict:
-        """Current observations as a TensorDict with groups "policy" and "critic"."""
-        return self.obs_buf
+        """Current observations (a copy) as a TensorDict with groups "policy" and "critic"."""
+        return self.obs_buf.clone()
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         """Apply policy actions (N, D) for one control step."""
@@ -306,7 +306,9 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
             self.post_graph.replay()
         else:
             self._post_physics()
-        return self.obs_buf, self.rew_buf, self.reset_buf, self.extras
+        # copies: the env reuses its buffers in place next step, while rsl_rl keeps references
+        # (PPO.act stores the observation TensorDict before the step that would overwrite it)
+        return self.obs_buf.clone(), self.rew_buf.clone(), self.reset_buf.clone(), self.extras
 
     def _pre_physics(self) -> None:
         """Clip the actions, push them into the delay ring buffer and pick each env's delayed action."""
@@ -334,7 +336,7 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         self._reset_envs(self.reset_buf)
         self._update_state()
         self._compute_observations()
-        return self.obs_buf, self.extras
+        return self.obs_buf.clone(), self.extras
 
     # ------------------------------------------------------------------ state
     def _update_state(self) -> None:
