@@ -322,3 +322,16 @@ def test_returned_observations_are_not_overwritten_by_the_next_step(env):
     assert torch.equal(obs1["critic"], snap1)
     assert torch.equal(rew1, rew_snap)
     assert not torch.equal(env.obs_buf["critic"], snap1)
+
+
+def test_assigning_episode_length_buf_writes_in_place(env):
+    """rsl_rl's learn(init_at_random_ep_len=True) assigns env.episode_length_buf; the env must keep
+    its buffer object (a captured graph holds it) and take the values."""
+    import torch
+
+    env.reset()
+    buf = env.episode_length_buf
+    env.episode_length_buf = torch.full_like(buf, 7)
+    assert env.episode_length_buf is buf and int(buf[0]) == 7
+    env.step(torch.zeros(env.num_envs, env.num_actions))
+    assert int(env.episode_length_buf[0]) == 8

@@ -107,6 +107,19 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
             if scale != 0.0:
                 self.reward_scales[name] = float(scale) * self.dt
 
+    @property
+    def episode_length_buf(self) -> torch.Tensor:
+        """Steps since each env's reset (N,). Assigning (rsl_rl's random initial lengths) copies in place,
+        so the captured CUDA graph keeps seeing the same buffer."""
+        return self._episode_length_buf
+
+    @episode_length_buf.setter
+    def episode_length_buf(self, value: torch.Tensor) -> None:
+        if getattr(self, "_episode_length_buf", None) is None:
+            self._episode_length_buf = value
+        else:
+            self._episode_length_buf.copy_(value)
+
     @classmethod
     def observation_terms(cls) -> list[str]:
         """Names of all observation terms this environment class provides."""
