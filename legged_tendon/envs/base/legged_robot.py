@@ -171,7 +171,7 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         pl = c.plant
         self.plant = None
         if pl.enabled:
-            self.plant = PlantEffects(self.chain.transmission, self.num_envs, pl.deadband, pl.coulomb, pl.viscous)
+            self.plant = PlantEffects(self.chain, pl.deadband, pl.coulomb, pl.viscous)
         self.act_penalty = wp.to_torch(self.chain.penalty)
 
     def _alloc_buffers(self) -> None:
