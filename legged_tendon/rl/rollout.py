@@ -64,7 +64,11 @@ class Rollout:
 def record(env, policy: Callable[[object], torch.Tensor], num_steps: int, record_bodies: bool = False) -> Rollout:
     """Run ``num_steps`` control steps with ``policy(obs) -> actions`` and record every channel."""
     n = env.num_envs
-    bufs = {k: torch.zeros((num_steps,) + tuple(f(env).shape), device=env.device) for k, f in _CHANNELS.items()}
+    channels = dict(_CHANNELS)
+    if env.cfg.control.control_type != "P":  # position targets exist only for P control
+        channels.pop("q_target")
+        channels.pop("m_target")
+    bufs = {k: torch.zeros((num_steps,) + tuple(f(env).shape), device=env.device) for k, f in channels.items()}
     done = torch.zeros((num_steps, n), dtype=torch.bool, device=env.device)
     term = torch.zeros_like(done)
     bodies = torch.zeros((num_steps,) + tuple(env.body_q.shape), device=env.device) if record_bodies else None
@@ -72,7 +76,7 @@ def record(env, policy: Callable[[object], torch.Tensor], num_steps: int, record
     for t in range(num_steps):
         obs, _, dones, _ = env.step(policy(obs))
         # the channels after a reset show the new episode; flag the step so metrics can cut there
-        for k, f in _CHANNELS.items():
+        for k, f in channels.items():
             bufs[k][t] = f(env)
         done[t] = dones
         term[t] = env.terminated_buf & ~env.time_out_buf
