@@ -148,11 +148,6 @@ def test_command_stage_equations(params, rng):
     sig = _one(inp, "motor_lag", j, [tm])
     np.testing.assert_allclose(sig.tau_m[0, :, j], np.clip(y, -inp.bound[:, j], inp.bound[:, j]) * (1 - lam[j]),
                                rtol=1e-10)
-    # dead zone
-    sig = _one(inp, "dead_zone", j, [2.0])
-    dz = np.sign(x) * np.maximum(np.abs(x) - 2.0, 0)
-    np.testing.assert_allclose(sig.tau_m[0, :, j], np.clip(dz, -inp.bound[:, j], inp.bound[:, j]) * (1 - lam[j]),
-                               rtol=1e-12)
     # other columns untouched
     np.testing.assert_array_equal(np.delete(sig.tau_m[0], j, axis=1), np.delete(u0 * (1 - lam), j, axis=1))
 
@@ -163,6 +158,15 @@ def test_motor_stage_equations(params, rng):
     lam = np.tile(params.lam, 2)
     peak = np.tile(params.peak_torque, 2)
     j = 4
+    # dead zone on the clipped command (the driver receives it; as the simulator's plant), on the
+    # column that clips most often so that the order of clip and dead zone matters
+    jd = int(np.argmax((np.abs(inp.tau_cmd) > inp.bound).sum(axis=0)))
+    sig = _one(inp, "dead_zone", jd, [2.0])
+    dz = lambda v: np.sign(v) * np.maximum(np.abs(v) - 2.0, 0)
+    np.testing.assert_allclose(sig.tau_m[0, :, jd], dz(u0[:, jd]) * (1 - lam[jd]), rtol=1e-12)
+    before_clip = np.clip(dz(inp.tau_cmd[:, jd]), -inp.bound[:, jd], inp.bound[:, jd])
+    assert np.any(np.abs(before_clip - dz(u0[:, jd])) > 1.0), "test inputs never clip: the stage is not tested"
+    np.testing.assert_array_equal(np.delete(sig.tau_m[0], jd, axis=1), np.delete(u0 * (1 - lam), jd, axis=1))
     sig = _one(inp, "current_saturation", j, [0.5])
     np.testing.assert_allclose(sig.tau_m[0, :, j], np.clip(u0[:, j], -0.5 * peak[j], 0.5 * peak[j]) * (1 - lam[j]))
     assert np.any(np.abs(u0[:, j]) > 0.5 * peak[j]), "test inputs never reach the limit"

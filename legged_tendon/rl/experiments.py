@@ -4,7 +4,10 @@
 biped_jump_static (static peak clip) and biped_jump_direct (direct joint torques) with the same
 budget and seeds, evaluates every policy on its training model and on the *plant* (the coupled
 tendon chain with hidden effects the policies never saw), and writes a Markdown report with tables
-(mean +- std over seeds) and figures in the style of the paper's Figures 5-14.
+(mean +- std over seeds) and figures in the style of the paper's Figures 5-14. With
+``Budget.close_loop`` every biped_jump policy also goes through ``rl.closed_loop``: identify the plant
+from its rollout with the workbench, retrain on the identified model, report the model-to-plant gap
+before and after.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from legged_tendon.rl.closed_loop import LoopConfig, close_loop, report_section
 from legged_tendon.rl.figures import compare_figure
 from legged_tendon.rl.metrics import METRIC_LABELS
 from legged_tendon.rl.play import eval_overrides, evaluate
@@ -48,6 +52,18 @@ class Budget:
     eval_seconds: float = 10.0
     device: str = "cuda:0"
     plant: dict = field(default_factory=lambda: dict(PLANT))
+    close_loop: bool = False         # identify the plant, retrain, gap before/after (biped_jump only)
+    close_loop_iterations: int = 0   # PPO iterations of the warm-started retraining; 0 = ``iterations``
+    close_loop_envs: int = 4         # envs of the identification rollout (eval_seconds each)
+
+    def loop_config(self) -> LoopConfig:
+        """The close-loop settings of this budget."""
+        return LoopConfig(iterations=self.close_loop_iterations or self.iterations, num_envs=self.num_envs,
+                          eval_envs=self.eval_envs, eval_seconds=self.eval_seconds, id_envs=self.close_loop_envs,
+                          id_seconds=self.eval_seconds, device=self.device)
+
+
+CLOSE_LOOP_TASK = "biped_jump"  # the paper's method; its training model is the plant's coupled chain
 
 
 def _train(task: str, seed: int, b: Budget, log_root: Path) -> Path:
@@ -79,6 +95,11 @@ def run_experiments(b: Budget, out: Path, progress=print) -> dict:
             m_plant, ro_plant, _, _ = evaluate(task, run_dir, ckpt, {**ev, **b.plant}, b.device, b.eval_seconds, seed)
             results["runs"][f"{task}/{seed}"] = {"task": task, "seed": seed, "run_dir": str(run_dir),
                                                 "model": m_model, "plant": m_plant}
+            if b.close_loop and task == CLOSE_LOOP_TASK:
+                progress(f"[experiments] close the loop: {task} seed {seed}")
+                results.setdefault("close_loop", {})[f"{task}/{seed}"] = close_loop(
+                    task, run_dir, ckpt, b.plant, b.loop_config(), out / "close_loop" / f"{task}_s{seed}", seed=seed,
+                    original={"model": m_model, "plant": m_plant}, progress=progress)
             if seed == b.seeds[0]:
                 rollouts[task] = (ro_model, ro_plant)
     results["wall_clock_s"] = time.time() - t0
@@ -156,6 +177,7 @@ def write_report(results: dict, path: Path, command: str, hardware: str) -> Path
             lines.append(f"| {label} | {unit} | " + " | ".join(cells) + " |")
         lines.append("")
     lines += ["## Where the paper's claims hold in simulation", ""] + [f"- {c}" for c in claims(s)] + [""]
+    lines += report_section(results.get("close_loop", {}), REPORT_METRICS, METRIC_LABELS)
     lines += ["## Figures (env 0, first 4 s; blue solid = ours, orange dashed = baseline)", ""]
     for name, rel in results.get("figures", {}).items():
         lines.append(f"![{name}]({rel})")
@@ -173,6 +195,11 @@ def main_args(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--out", default="logs/experiments", help="folder for runs, results.json and figures")
     ap.add_argument("--report", default=None, help="Markdown report path (default: <out>/results.md)")
     ap.add_argument("--smoke", action="store_true", help="tiny CPU budget (CI)")
+    ap.add_argument("--close_loop", action="store_true",
+                    help="also identify the plant from each biped_jump rollout, retrain on it, report the gap")
+    ap.add_argument("--close_loop_iterations", type=int, default=0,
+                    help="PPO iterations of the warm-started retraining (default: --iterations)")
+    ap.add_argument("--close_loop_envs", type=int, default=4, help="envs of the identification rollout")
 
 
 def load_results(path: Path) -> dict:

@@ -2,10 +2,13 @@
 
     python legged_tendon/scripts/experiments.py --device cuda:0                # full budget (GPU)
     python legged_tendon/scripts/experiments.py --smoke --out /tmp/exp         # tiny CPU budget (CI)
+    python legged_tendon/scripts/experiments.py --device cuda:0 --close_loop   # + identify, retrain, gap
 
 Trains biped_jump, biped_jump_static and biped_jump_direct with the same budget and seeds,
 evaluates each on its training model and on the plant, writes <out>/results.json, figures and a
-Markdown report (docs/results.md for a full run).
+Markdown report (docs/results.md for a full run). ``--close_loop`` adds rl.closed_loop for every
+biped_jump policy (identify the plant with the workbench, retrain on the identified model, gap
+before/after).
 """
 
 from __future__ import annotations
@@ -30,12 +33,18 @@ def main(argv: list[str] | None = None) -> int:
     main_args(ap)
     args = ap.parse_args(argv)
     device = args.device or ("cuda:0" if torch.cuda.is_available() else "cpu")
+    if args.close_loop_iterations < 0 or args.close_loop_envs < 1:
+        ap.error("--close_loop_iterations must be >= 0 and --close_loop_envs >= 1")
+    loop = {"close_loop": args.close_loop, "close_loop_iterations": args.close_loop_iterations,
+            "close_loop_envs": args.close_loop_envs}
     if args.smoke:
-        b = Budget(iterations=2, num_envs=4, seeds=(1,), eval_envs=2, eval_seconds=2.0, device=device)
+        b = Budget(iterations=2, num_envs=4, seeds=(1,), eval_envs=2, eval_seconds=2.0, device=device,
+                   **{**loop, "close_loop_envs": min(args.close_loop_envs, 2)})
     else:
         if min(args.iterations, args.num_envs, args.eval_envs) < 1 or not args.seeds or args.eval_seconds <= 0:
             ap.error("--iterations, --num_envs, --eval_envs must be >= 1, --seeds non-empty, --eval_seconds > 0")
-        b = Budget(args.iterations, args.num_envs, tuple(args.seeds), args.eval_envs, args.eval_seconds, device)
+        b = Budget(args.iterations, args.num_envs, tuple(args.seeds), args.eval_envs, args.eval_seconds, device,
+                   **loop)
     out = Path(args.out)
     results = run_experiments(b, out, progress=lambda m: print(m, file=sys.stderr, flush=True))
     hw = torch.cuda.get_device_name(0) if device.startswith("cuda") else f"{platform.processor() or 'CPU'} ({os.cpu_count()} cores)"

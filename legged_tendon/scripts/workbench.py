@@ -2,8 +2,11 @@
 
     python legged_tendon/scripts/workbench.py generate --effect coulomb_viscous --joint left_knee_pitch --out log.npz
     python legged_tendon/scripts/workbench.py report --log log.npz --robot tendon_biped --out report/
+    python legged_tendon/scripts/workbench.py compare --backend newton --log rollout.npz --k 20
 
-See docs/workbench.md; the logic lives in legged_tendon.sysid (this file only dispatches).
+See docs/workbench.md; the logic lives in legged_tendon.sysid (this file only dispatches). ``compare
+--backend newton`` (whole robot, k-step multiple shooting in Newton) goes to ``sysid.newton_cli``;
+``compare --backend actuator`` is the same as ``compare`` without ``--backend``.
 """
 
 from __future__ import annotations
@@ -11,10 +14,19 @@ from __future__ import annotations
 import sys
 
 
+def _has_backend(argv: list[str]) -> bool:
+    return bool(argv) and argv[0] == "compare" and any(a == "--backend" or a.startswith("--backend=") for a in argv)
+
+
 def main(argv: list[str] | None = None) -> int:
+    args = list(sys.argv[1:] if argv is None else argv)
+    if _has_backend(args):
+        from legged_tendon.sysid.newton_cli import main as compare_main
+
+        return compare_main(args[1:])
     from legged_tendon.sysid.cli import main as cli_main
 
-    return cli_main(argv)
+    return cli_main(args)
 
 
 if __name__ == "__main__":

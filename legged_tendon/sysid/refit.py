@@ -285,7 +285,7 @@ def _intervals(prob: Problem, x: np.ndarray, r: np.ndarray, J: np.ndarray, ci: s
     # the sandwich can only be trusted if it is not smaller than the iid one in a direction where the
     # residual is plain noise: keep the larger variance per parameter (conservative)
     cov_iid = s2 * Hinv
-    d = np.sqrt(np.maximum(np.diag(cov_x), np.diag(cov_iid)))
+    d = np.sqrt(np.maximum(np.maximum(np.diag(cov_x), np.diag(cov_iid)), 0.0))  # pinv: tiny negatives possible
     scale_fix = np.where(np.diag(cov_x) > 0, d / np.sqrt(np.maximum(np.diag(cov_x), 1e-300)), 1.0)
     cov_x = cov_x * scale_fix[:, None] * scale_fix[None, :]
     theta = prob.to_theta(x)
@@ -299,7 +299,7 @@ def _intervals(prob: Problem, x: np.ndarray, r: np.ndarray, J: np.ndarray, ci: s
     pnames = [p.name for inst in prob.free for p in inst.effect.params]
     rss0 = float(r @ r)
     for i in range(P):
-        v = Z95 * cov_x[:, i] / max(math.sqrt(cov_x[i, i]), 1e-300)
+        v = Z95 * cov_x[:, i] / max(math.sqrt(max(cov_x[i, i], 0.0)), 1e-300)
         lo, hi = theta[i] - Z95 * sd[i], theta[i] + Z95 * sd[i]
         m_i = method
         pred = float(v @ H @ v)

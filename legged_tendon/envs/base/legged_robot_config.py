@@ -52,13 +52,16 @@ class LeggedRobotCfg(BaseConfig):
         bound_mode = None                # override the robot file's bound mode (paper, power_conserving, dc_motor)
 
     class plant:
-        # hidden effects of a "plant" that differs from the training model (transfer tests); zeros = none
+        # hidden effects of a "plant" that differs from the training model (transfer tests); zeros = none.
+        # Same equations as the workbench's effects (kernels/plant_effects_ref.py; fitted effects map
+        # back with legged_tendon.sysid.to_env). deadband/coulomb/viscous: a scalar (every joint) or
+        # one value per joint of all legs (left leg then right).
         enabled = False
-        deadband = 0.0                   # N*m, motor-side torque dead zone (all motors)
-        coulomb = 0.0                    # N*m, joint Coulomb friction (all joints)
-        viscous = 0.0                    # N*m*s/rad, joint viscous friction
+        deadband = 0.0                   # N*m, motor-side dead zone on the clipped command (dead_zone)
+        coulomb = 0.0                    # N*m, joint Coulomb friction, tanh(qd / 0.05 rad/s) (coulomb_viscous F_c)
+        viscous = 0.0                    # N*m*s/rad, joint viscous friction (coulomb_viscous b)
         extra_delay_steps = 0            # policy steps of actuation delay added to domain_rand's
-        stiffness_scale = 1.0            # true tendon stiffness / nominal (unmodelled stretch)
+        stiffness_scale = 1.0            # true tendon stiffness / nominal, all tendons (tendon_stiffness s)
 
     class domain_rand:
         randomize_friction = True

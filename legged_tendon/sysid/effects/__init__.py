@@ -7,7 +7,7 @@ name                       stage         column  parameters
 =========================  ============  ======  ===========================================
 delay                      command       motor   d (s)
 motor_lag                  command       motor   T_m (s)
-dead_zone                  command       motor   delta (N*m)
+dead_zone                  motor         motor   delta (N*m)
 current_saturation         motor         motor   rho (1)
 torque_speed_saturation    motor         motor   g (s/rad)
 coupling_error             transmission  joint   dJ_0, dJ_1, dJ_2 (1)

@@ -23,6 +23,8 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from legged_tendon.kernels.plant_effects_ref import SIGN_VELOCITY
+
 if TYPE_CHECKING:  # pragma: no cover
     from legged_tendon.sysid.chain import ChainInputs, Signals
     from legged_tendon.sysid.evidence import ResidualView
@@ -31,8 +33,8 @@ STAGES = ("command", "motor", "transmission", "joint", "sensor", "encoder")
 
 # Regularised sign of a velocity: friction-like effects use tanh(v / SIGN_VELOCITY) instead of sign(v):
 # a pre-sliding regime of a few degrees per second, where a real joint does not switch its
-# friction instantly (and where a velocity estimate's sign is unreliable). rad/s.
-SIGN_VELOCITY = 0.05
+# friction instantly (and where a velocity estimate's sign is unreliable). rad/s. One constant for
+# the workbench and the simulator's plant: it is defined beside the plant's reference and imported above.
 
 
 def smooth_sign(v: np.ndarray) -> np.ndarray:

@@ -1,4 +1,6 @@
-"""Effects on the commanded motor torque (stage "command", motor columns): delay, lag, dead band."""
+"""Effects on the motor command (motor columns): delay and lag of the command (stage "command", before
+the controller's clip) and the driver's dead band (stage "motor", on the clipped command the driver
+receives; the simulator's plant has the same dead zone, ``kernels.plant_effects_ref``)."""
 
 from __future__ import annotations
 
@@ -97,15 +99,19 @@ class MotorLag(Effect):
 
 
 class DeadZone(Effect):
-    """Dead band of the motor driver: commands below delta are not applied, larger ones reduced by it."""
+    """Dead band of the motor driver: commands below delta are not applied, larger ones reduced by it.
+
+    It acts on the command after the controller's clip (the driver receives the clipped command) and
+    before the (1 - lambda) attenuation, as the simulator's plant does."""
 
     name = "dead_zone"
     title = "driver dead zone"
-    stages = ("command",)
+    stages = ("motor",)
     index = "motor"
     params = (Param("delta", "N*m", 0.0, 20.0, 0.0, ((0.8, 2.5),), doc="dead-band half width, motor side"),)
     channels = ("tau_m", "tau_j", "enc_err")
-    description = ("The driver ignores small commands (PWM dead time, deadband): u' = sign(u) max(|u| - delta, 0).")
+    description = ("The driver ignores small commands (PWM dead time, deadband): u' = sign(u) max(|u| - delta, 0) "
+                   "on the clipped command it receives.")
 
     def apply(self, stage, sig, theta, joint, inputs):
         x = sig.u[:, :, joint]

@@ -1,0 +1,234 @@
+"""Replay throughput of the workbench's model replays, in samples x candidate parameter sets per second:
+
+    python legged_tendon/scripts/benchmark_replay.py --device cpu
+    python legged_tendon/scripts/benchmark_replay.py --device cuda:0 --samples 2000 --candidates 256
+
+One simulated log (the biped's scripted crouch, ``sysid.newton_logs.record_crouch_log``, 50 Hz, motor
+strength 0.9; or ``--log``) is replayed for C candidates by four methods, all in this run:
+
+    numpy_ref      the actuator chain's NumPy reference (``kernels.chain_ref.actuator_chain_ref``), one
+                   call per sample on (C, D) arrays (candidates as rows), measured motor positions
+    sysid_replay   the workbench's actuator-domain replay (``sysid`` chain, float64, all samples at once
+                   per stage): C candidate parameter sets of a coulomb_viscous effect at the left knee
+    warp_chain     the Warp ``ActuatorChain`` kernel with the candidates as envs, one launch per sample,
+                   measured motor positions (m_meas path); "eager" launches and a captured "graph"
+    newton         whole-robot k-step multiple shooting in Newton (``sysid.NewtonBackend``): C x W
+                   worlds (W windows of k samples), chain + physics
+
+numpy_ref, warp_chain and newton vary the motor strength per candidate (C values in [0.7, 1.1), the
+log's 0.9 among them); numpy_ref and sysid_replay always run on the CPU. Each method runs
+once untimed (compilation, simulator build), then ``--repeats`` times; the table shows the median.
+"agree" is the largest |tau_m| difference against numpy_ref (N*m), or for newton the q fit % of the
+true candidate (strength 0.9, when it is in the grid). This is a benchmark, not a test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
+
+os.environ.setdefault("GIT_PYTHON_REFRESH", "quiet")
+os.environ.setdefault("MUJOCO_GL", "disable")
+
+import numpy as np
+import warp as wp
+
+RATE_HZ = 50.0
+
+
+def cpu_name() -> str:
+    from legged_tendon.scripts.benchmark_kernels import cpu_name as name
+
+    return name()
+
+
+def timed(fn: Callable[[], Any], device: str, repeats: int) -> tuple[float, Any]:
+    """(median seconds, last result) of ``repeats`` calls after one untimed warm-up call."""
+    out = fn()
+    wp.synchronize_device(device)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        wp.synchronize_device(device)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), out
+
+
+class ChainInputs:
+    """The log's replay inputs for the chain, (T, D): q, qd (rad, rad/s), joint targets q_target (rad),
+    measured motor positions m_pos (rad), and the first logged applied motor torque (N*m). One chain
+    evaluation per sample (the simulator's substeps are not in a log)."""
+
+    def __init__(self, log):
+        self.q, self.qd = log["q"], log["qd"]
+        self.target, self.m_pos = log["q_target"], log["m_pos"]
+        self.tau0 = log["tau_m"][0]
+        self.T, self.D = self.q.shape
+
+
+def make_chain(params, setup, C: int, device: str, strengths: np.ndarray):
+    from legged_tendon.kernels.chain import ActuatorChain, ChainConfig
+
+    M = params.joints_per_leg
+    cfg = ChainConfig(control_type="P", action_scale=(1.0,) * M, kp=setup.kp, kd=setup.kd, default_q=(0.0,) * M,
+                      **setup.actuator)
+    chain = ActuatorChain(params, cfg, C, 2, device)
+    chain.set_env_params(strength=np.repeat(strengths[:, None], 2 * M, axis=1))
+    return chain
+
+
+def numpy_replay(chain_cpu, x: ChainInputs, C: int) -> np.ndarray:
+    """(T, C, D) applied motor torque from the NumPy reference chain, one sample at a time."""
+    from legged_tendon.kernels.chain_ref import actuator_chain_ref
+
+    out = np.empty((x.T, C, x.D))
+    tau_prev = np.repeat(x.tau0[None], C, axis=0)
+    ones = np.ones((C, 1))
+    for t in range(x.T):
+        r = actuator_chain_ref(chain_cpu, ones * x.q[t], ones * x.qd[t], ones * x.target[t], tau_prev,
+                               m_meas=ones * x.m_pos[t])
+        tau_prev = out[t] = r["tau_m"]
+    return out
+
+
+class WarpReplay:
+    """The Warp chain over all samples: inputs preloaded as (T, C, D) device arrays, outputs recorded
+    into a (T, C, D) device array, one host transfer at the end."""
+
+    def __init__(self, chain, x: ChainInputs, C: int, device: str, graph: bool):
+        self.chain, self.x, self.C, self.device = chain, x, C, device
+        rep = lambda a: wp.array(np.repeat(a[:, None, :], C, axis=1).astype(np.float32), dtype=float, device=device)
+        self.q, self.qd, self.act, self.mm = rep(x.q), rep(x.qd), rep(x.target), rep(x.m_pos)
+        self.out = wp.zeros((x.T, C, x.D), dtype=float, device=device)
+        self.jf = wp.zeros((C, x.D), dtype=float, device=device)
+        self.tau0 = wp.array(np.repeat(x.tau0[None], C, axis=0).astype(np.float32), dtype=float, device=device)
+        self.graph = None
+        if graph:
+            self._loop()  # compile outside the capture
+            with wp.ScopedCapture(device=device) as cap:
+                self._loop()
+            self.graph = cap.graph
+
+    def _loop(self) -> None:
+        ch = self.chain
+        wp.copy(ch.tau_prev, self.tau0)
+        for t in range(self.x.T):
+            ch.step(self.q[t], self.qd[t], self.act[t], self.jf, m_meas=self.mm[t])
+            wp.copy(self.out[t], ch.buffers["tau_m"])
+
+    def __call__(self) -> np.ndarray:
+        if self.graph is not None:
+            wp.capture_launch(self.graph)
+        else:
+            self._loop()
+        return self.out.numpy()
+
+
+def sysid_replay_fn(log, params, C: int, rng: np.random.Generator) -> Callable[[], dict]:
+    from legged_tendon.sysid.data import prepare
+    from legged_tendon.sysid.effects import EffectInstance, get_effect
+    from legged_tendon.sysid.model import Model
+
+    data = prepare(log, params)
+    eff = get_effect("coulomb_viscous")
+    inst = EffectInstance(eff, log.joint_names.index("left_knee_pitch"), eff.null())
+    thetas = np.column_stack([rng.uniform(0.0, 3.0, C), rng.uniform(0.0, 1.0, C)])
+    model = Model(data)
+    return lambda: model.predict_all([inst], [thetas], C)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--device", default="cpu", help="Warp/torch device: cpu or cuda:N")
+    ap.add_argument("--samples", type=int, default=500, help="log samples T (50 Hz)")
+    ap.add_argument("--candidates", type=int, default=8, help="candidate parameter sets C")
+    ap.add_argument("--k", type=int, default=20, help="samples per shooting window (newton)")
+    ap.add_argument("--repeats", type=int, default=3, help="timed calls per method (median reported)")
+    ap.add_argument("--log", default=None, help="replay this rollout log instead of recording one")
+    ap.add_argument("--skip", default="", help="comma-separated methods to skip (numpy_ref, sysid_replay, "
+                    "warp_chain, newton)")
+    args = ap.parse_args(argv)
+    if args.samples < 60 or args.candidates < 1 or args.k < 1 or args.repeats < 1:
+        ap.error("--samples must be >= 60, --candidates, --k and --repeats >= 1")
+    skip = {s.strip() for s in args.skip.split(",") if s.strip()}
+    wp.config.log_level = wp.LOG_WARNING
+    wp.init()
+    try:
+        dev = wp.get_device(args.device)
+    except (RuntimeError, ValueError) as exc:
+        ap.error(f"--device {args.device}: {exc}")
+    from legged_tendon.measurements import read_log
+    from legged_tendon.sysid.newton_backend import NewtonBackend, ShootingConfig, task_setup
+    from legged_tendon.sysid.newton_logs import record_crouch_log
+
+    hw = dev.name if dev.is_cuda else cpu_name()
+    print(f"# warp {wp.config.version}, numpy {np.__version__}, device {dev.alias} ({hw}), "
+          f"{os.cpu_count()} CPU cores, python {platform.python_version()}")
+    print(f"# command: python {' '.join(sys.argv)}")
+    t_all = time.perf_counter()
+    if args.log:
+        log = read_log(args.log, required=["q", "qd", "q_target", "m_pos", "tau_m", "tau_cmd"])
+        if log.num_samples < args.samples:
+            ap.error(f"--log has {log.num_samples} samples, fewer than --samples {args.samples}")
+        log = log.slice(None, float(log.time[args.samples - 1]) + 0.5 / log.rate_hz)
+    else:
+        t0 = time.perf_counter()
+        log = record_crouch_log(seconds=args.samples / RATE_HZ, strength=0.9, device=dev.alias)
+        print(f"# recorded a {log.num_samples}-sample crouch log at {log.rate_hz:g} Hz in "
+              f"{time.perf_counter() - t0:.1f} s (not timed below)")
+    setup = task_setup(str(log.meta.get("task", "biped_jump")))
+    params = setup.params
+    C, T = args.candidates, log.num_samples
+    strengths = 0.9 + (0.4 / C) * (np.arange(C) - C // 2)   # in [0.7, 1.1), the truth 0.9 at C // 2
+    x = ChainInputs(log)
+    ref = None
+    print(f"{'method':20s} {'device':>7s} {'varies':21s} {'T':>6s} {'C':>5s} {'median s':>9s} {'samples*cand/s':>15s} "
+          f"{'agree':>12s}")
+
+    def report(name: str, device: str, varies: str, n: int, s: float, agree: str) -> None:
+        print(f"{name:20s} {device:>7s} {varies:21s} {T:6d} {C:5d} {s:9.4f} {n / s:15.4g} {agree:>12s}", flush=True)
+
+    chain_cpu = make_chain(params, setup, C, "cpu", strengths)
+    if "numpy_ref" not in skip or "warp_chain" not in skip:
+        s, ref = timed(lambda: numpy_replay(chain_cpu, x, C), "cpu", args.repeats)
+        if "numpy_ref" not in skip:
+            report("numpy_ref", "cpu", "motor strength", C * T, s, "-")
+    if "sysid_replay" not in skip:
+        fn = sysid_replay_fn(log, params, C, np.random.default_rng(0))
+        s, _ = timed(fn, "cpu", args.repeats)
+        report("sysid_replay", "cpu", "coulomb_viscous@knee", C * T, s, "-")
+    if "warp_chain" not in skip:
+        chain = make_chain(params, setup, C, dev.alias, strengths)
+        for mode in ("eager", "graph"):
+            rep = WarpReplay(chain, x, C, dev.alias, graph=mode == "graph")
+            s, out = timed(rep, dev.alias, args.repeats)
+            agree = f"{np.max(np.abs(out - ref)):.2e}" if ref is not None else "-"
+            report(f"warp_chain ({mode})", dev.alias, "motor strength", C * T, s, agree)
+    if "newton" not in skip:
+        from legged_tendon.sysid.compare import compare_prediction
+
+        cands = [{"strength": float(v)} for v in strengths]
+        backend = NewtonBackend(cands, ShootingConfig(k=args.k, device=dev.alias), select="first")
+        t0 = time.perf_counter()
+        backend.run(log)
+        build = time.perf_counter() - t0
+        s, res = timed(lambda: backend.run(log), dev.alias, args.repeats)
+        true = [i for i, v in enumerate(strengths) if abs(v - 0.9) < 1e-9]
+        agree = f"fit {compare_prediction(res.prediction(true[0])).fit('q'):.2f} %" if true else "-"
+        report(f"newton (k={args.k})", dev.alias, "motor strength", C * (T - 1), s, agree)
+        W = res.window_starts.size
+        print(f"# newton: {C} x {W} = {C * W} worlds, {res.substeps} physics substeps per sample; first call "
+              f"{build:.1f} s (simulator build + compile, not timed)")
+    print(f"# total {time.perf_counter() - t_all:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

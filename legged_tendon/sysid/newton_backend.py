@@ -1,0 +1,342 @@
+"""Whole-robot compare in Newton by k-step multiple shooting (a ``Backend`` for ``compare``).
+
+The log is cut into windows of k samples. Window w starts at sample s_w = w k from the *measured*
+state (base pose and velocities, joint angles and velocities, and the chain's previous applied motor
+torque = the logged tau_m) and replays the logged commands through the same actuator chain the
+simulator uses (``kernels.chain.ActuatorChain``) and Newton's physics for k samples, predicting
+samples s_w + 1 ... s_w + k; the next window restarts from the measurement at s_w + k. Every
+(window, candidate parameter set) pair is one Newton world, all of them in one batch of parallel
+worlds (GPU when present, CPU otherwise), so C candidates cost one replay of C x W worlds.
+
+* **Commands.** P mode (the task's ``control.control_type``): the logged joint targets ``q_target``
+  through the motor-space PD with the task's gains (``control.stiffness`` / ``damping``); T mode: the
+  logged motor torques ``tau_cmd``. The chain's model, clip mode, encoder convention and motor-error
+  switch come from the task config (``meta["task"]`` of the log, else ``ShootingConfig.task``).
+* **Timing.** ``command_timing="end"``: row t holds the command applied during the interval that
+  ends at sample t (what ``rl.rollout.record`` writes: state after the control step, command of that
+  step); ``"start"``: the command of row t is applied from sample t on (a controller logging at its
+  tick). Default: the log's ``conventions["command_timing"]``, else "end" for ``source == "play"`` logs
+  and "start" otherwise.
+* **Rate.** Sample period dt = 1 / rate_hz; physics substeps = round(dt / physics_dt) (physics_dt:
+  the task's ``sim.dt`` unless given).
+* **Outputs.** Joints: q (rad), qd (rad/s). Base: base_pos (m), base_rpy (roll, pitch, yaw, rad; the
+  prediction unwrapped next to the measurement), base_lin_vel (m/s), base_ang_vel (rad/s), world frame.
+* **Splits and phases** as the actuator replay: ``block_s`` blocks, every round(1/holdout_fraction)-th
+  held out; phases from ``contact`` and ``base_lin_vel``. Sample 0 is the measurement itself (horizon
+  0) and in neither split; a later window start s_w is the previous window's prediction at horizon k.
+* **Chain memory.** The previous applied motor torque at a window start is the logged ``tau_m``
+  (zeros if the log has none).
+"""
+
+from __future__ import annotations
+
+import time as _time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from legged_tendon.assets.actuator_params import ActuatorParams
+from legged_tendon.measurements import Log, LogError, validate_log
+from legged_tendon.sysid.newton_candidates import CandidateScores, normalise_candidate, world_params
+from legged_tendon.sysid.newton_result import ShootingResult, block_split, prediction_channels, quat_to_rpy
+from legged_tendon.sysid.phases import phase_labels
+from legged_tendon.sysid.replay import Prediction
+
+BASE_CHANNELS = ("base_pos", "base_quat", "base_lin_vel", "base_ang_vel")
+STATE_CHANNELS = ("q", "qd") + BASE_CHANNELS
+COMMAND = {"P": "q_target", "T": "tau_cmd"}
+TIMINGS = ("end", "start")
+JOINT_CHANNELS = ("q", "qd")
+__all__ = ["NewtonBackend", "ShootingConfig", "ShootingResult", "compare_whole_robot", "evaluate_candidates",
+           "quat_to_rpy", "task_setup"]
+
+
+@dataclass(frozen=True)
+class ShootingConfig:
+    """How a log is replayed by multiple shooting.
+
+    Attributes:
+        k: samples per window (>= 1).
+        task: task whose config gives the chain and physics settings (None: the log's
+            ``meta["task"]``, else "biped_jump").
+        control_type: "P" or "T" (None: the task's).
+        command_timing: "end" or "start" (None: see the module doc).
+        physics_dt: physics substep, s (None: the task's ``sim.dt``).
+        holdout_fraction: share of blocks held out (0 < f <= 0.5).
+        block_s: block length of the split, s.
+        device: Warp device (None: "cuda:0" when a GPU is present, else "cpu").
+        max_worlds: most worlds in one batch (more pairs run in several batches).
+        use_graph: replay the control step from a captured graph.
+        cost_channels: channels of the candidate cost (subset of q, qd).
+    """
+
+    k: int = 20
+    task: str | None = None
+    control_type: str | None = None
+    command_timing: str | None = None
+    physics_dt: float | None = None
+    holdout_fraction: float = 1.0 / 3.0
+    block_s: float = 0.25
+    device: str | None = None
+    max_worlds: int = 4096
+    use_graph: bool = True
+    cost_channels: tuple[str, ...] = ("q", "qd")
+
+    def __post_init__(self) -> None:
+        if isinstance(self.k, bool) or not isinstance(self.k, (int, np.integer)) or self.k < 1:
+            raise ValueError(f"k: expected an integer >= 1 (samples per window), got {self.k!r}")
+        if self.control_type is not None and self.control_type not in COMMAND:
+            raise ValueError(f"control_type: expected 'P' or 'T', got {self.control_type!r}")
+        if self.command_timing is not None and self.command_timing not in TIMINGS:
+            raise ValueError(f"command_timing: expected one of {TIMINGS}, got {self.command_timing!r}")
+        if self.physics_dt is not None and not self.physics_dt > 0:
+            raise ValueError(f"physics_dt: expected > 0 s, got {self.physics_dt}")
+        if not 0 < self.holdout_fraction <= 0.5:
+            raise ValueError(f"holdout_fraction: expected 0 < f <= 0.5, got {self.holdout_fraction}")
+        if not self.block_s > 0:
+            raise ValueError(f"block_s: expected > 0 s, got {self.block_s}")
+        if self.max_worlds < 1:
+            raise ValueError(f"max_worlds: expected >= 1, got {self.max_worlds}")
+        bad = [c for c in self.cost_channels if c not in JOINT_CHANNELS]
+        if bad or not self.cost_channels:
+            raise ValueError(f"cost_channels: expected a non-empty subset of {JOINT_CHANNELS}, got {self.cost_channels}")
+
+
+def default_device() -> str:
+    """"cuda:0" when Warp sees a GPU, else "cpu"."""
+    import warp as wp
+
+    return "cuda:0" if wp.is_cuda_available() else "cpu"
+
+
+# ------------------------------------------------------------------------------------------ task set-up
+@dataclass(frozen=True)
+class TaskSetup:
+    """What the replay takes from a task config: robot files, default pose, chain and physics settings."""
+
+    task: str
+    mjcf: Any
+    joint_names: tuple[str, ...]
+    default_q: np.ndarray
+    base_height: float
+    params: ActuatorParams
+    control_type: str
+    kp: tuple[float, ...]
+    kd: tuple[float, ...]
+    actuator: dict
+    sim: dict
+
+
+def task_setup(task: str, params: ActuatorParams | None = None) -> TaskSetup:
+    """Read the task's config (no simulator is built); ``params`` overrides the robot's actuators.toml."""
+    from legged_tendon import ROBOTS_DIR
+    from legged_tendon.assets.actuator_params import load_actuator_params
+    from legged_tendon.assets.mjcf_writer import standing_height
+    from legged_tendon.assets.robot_params import JOINT_NAMES, LEG_NAMES, load_robot_params
+    from legged_tendon.envs.base.config import resolve
+    from legged_tendon.envs.registry import get_task
+
+    cfg = resolve(get_task(task).env_cfg)
+    folder = ROBOTS_DIR / cfg.asset.robot
+    robot = load_robot_params(folder / "robot.toml")
+    if params is None:
+        params = load_actuator_params(folder / "actuators.toml")
+        if cfg.actuator.bound_mode is not None:
+            params = params.replace(bound_mode=cfg.actuator.bound_mode)
+    names = tuple(f"{s}_{j}" for s in LEG_NAMES for j in JOINT_NAMES)
+    default_q = np.array([robot.default_angle(s, j) for s in LEG_NAMES for j in JOINT_NAMES])
+    h = cfg.init_state.base_height
+    per_joint = lambda d: tuple(float(d[j]) for j in JOINT_NAMES)
+    a = cfg.actuator
+    return TaskSetup(task=task, mjcf=folder / f"{robot.name}.xml", joint_names=names, default_q=default_q,
+                     base_height=float(standing_height(robot) + 0.002 if h is None else h), params=params,
+                     control_type=str(cfg.control.control_type), kp=per_joint(cfg.control.stiffness),
+                     kd=per_joint(cfg.control.damping),
+                     actuator={"model": a.model, "clip_mode": a.clip_mode, "elastic": a.elastic,
+                               "apply_motor_error": bool(a.apply_motor_error)},
+                     sim={"dt": float(cfg.sim.dt), "solver": cfg.sim.solver, "iterations": int(cfg.sim.iterations),
+                          "ls_iterations": int(cfg.sim.ls_iterations), "njmax": int(cfg.sim.njmax),
+                          "nconmax": int(cfg.sim.nconmax), "cone": cfg.sim.cone})
+
+
+def command_timing(log: Log, cfg: ShootingConfig) -> str:
+    """The command timing of a log (see the module doc)."""
+    if cfg.command_timing is not None:
+        return cfg.command_timing
+    conv = (log.meta.get("conventions") or {}).get("command_timing")
+    if conv is not None:
+        if conv not in TIMINGS:
+            raise LogError(f"metadata conventions.command_timing must be one of {TIMINGS}, got {conv!r}")
+        return conv
+    return "end" if log.meta.get("source") == "play" else "start"
+
+
+# ------------------------------------------------------------------------------------------ backend
+class NewtonBackend:
+    """Whole-robot k-step multiple shooting in Newton; ``predict`` gives the joint Prediction.
+
+    Args:
+        candidates: parameter dicts (see ``newton_candidates``); None = the nominal model only.
+        config: shooting configuration.
+        params: actuator parameters (None: the task robot's actuators.toml).
+        select: which candidate ``predict`` returns: "best" (lowest *training* cost; the held-out
+            fit then stays an honest check) or "first".
+        engine_cache: dict shared between backends to reuse a built simulator (building one costs
+            seconds; it is reused while robot, chain settings, rate and world count match).
+    """
+
+    name = "newton"
+
+    def __init__(self, candidates: Sequence[Mapping] | None = None, config: ShootingConfig | None = None,
+                 params: ActuatorParams | None = None, select: str = "best", engine_cache: dict | None = None):
+        self.candidates = [dict(c) for c in (candidates if candidates is not None else [{}])]
+        if not self.candidates:
+            raise ValueError("candidates: expected at least one parameter set")
+        if select not in ("best", "first"):
+            raise ValueError(f"select: expected 'best' or 'first', got {select!r}")
+        self.config = config or ShootingConfig()
+        self.params = params
+        self.select = select
+        self._engines: dict[tuple, Any] = {} if engine_cache is None else engine_cache
+        self._last: tuple[Log, ShootingConfig, ShootingResult] | None = None
+
+    # -------------------------------------------------------------- protocol
+    def predict(self, log: Log) -> Prediction:
+        """Joint channels (q, qd) of the selected candidate."""
+        return self.result(log).prediction(self._selected(self.result(log)), "joints")
+
+    def predict_base(self, log: Log) -> Prediction:
+        """Base channels of the selected candidate."""
+        return self.result(log).prediction(self._selected(self.result(log)), "base")
+
+    def _selected(self, res: ShootingResult) -> int:
+        return 0 if self.select == "first" else int(np.argmin(res.cost("train")))
+
+    def result(self, log: Log, source: str = "") -> ShootingResult:
+        """The replay of ``log`` for every candidate (cached for the last log object and configuration)."""
+        if self._last is not None and self._last[0] is log and self._last[1] == self.config:
+            return self._last[2]
+        res = self.run(log, source)
+        self._last = (log, self.config, res)
+        return res
+
+    # -------------------------------------------------------------- replay
+    def run(self, log: Log, source: str = "") -> ShootingResult:
+        """Replay ``log`` by multiple shooting for every candidate.
+
+        Raises:
+            LogError: the log lacks a needed channel or does not fit the robot.
+            ValueError: k does not fit the log, or a candidate is invalid.
+        """
+        cfg = self.config
+        src = source or str(log.meta.get("source", "log"))
+        task = cfg.task or (log.meta.get("task") if isinstance(log.meta.get("task"), str) else None) or "biped_jump"
+        setup = task_setup(task, self.params)
+        ctype = cfg.control_type or setup.control_type
+        cmd_name = COMMAND[ctype]
+        needed = list(STATE_CHANNELS) + [cmd_name]
+        # only the channels the replay reads are checked (a T-mode rollout's q_target is not a target)
+        validate_log(log.subset([c for c in needed + ["tau_m", "contact"] if c in log]), required=needed, source=src)
+        if tuple(log.joint_names) != setup.joint_names:
+            raise LogError(f"{src}: joint names {log.joint_names} differ from the robot's {list(setup.joint_names)}")
+        T, k = log.num_samples, int(cfg.k)
+        if k > T - 1:
+            raise ValueError(f"k: {k} samples per window do not fit a log of {T} samples (need k <= {T - 1})")
+        dt = 1.0 / log.rate_hz
+        substeps = max(1, round(dt / (cfg.physics_dt or setup.sim["dt"])))
+        timing = command_timing(log, cfg)
+        D = len(setup.joint_names)
+        cands = [normalise_candidate(c, setup.params, D) for c in self.candidates]
+        C = len(cands)
+        # windows, their commands and start states
+        starts = np.arange(0, T - 1, k)
+        W = starts.size
+        horizon = np.zeros(T, dtype=np.int64)
+        for s in starts:
+            h = np.arange(1, min(k, T - 1 - s) + 1)
+            horizon[s + h] = h
+        train, held = block_split(log.time, horizon >= 1, cfg.block_s, cfg.holdout_fraction)
+        if train.sum() < 10 or held.sum() < 10:
+            raise LogError(f"{src}: log of {log.duration:.3g} s is too short for a training and a held-out split "
+                           f"with {cfg.block_s:g} s blocks")
+        phases = phase_labels(log.channels.get("contact"), log["base_lin_vel"][:, 2], dt)
+        lead = 1 if timing == "end" else 0
+        rows = np.minimum(starts[:, None] + np.arange(k)[None, :] + lead, T - 1)      # (W, k)
+        prev_rows = starts if timing == "end" else np.maximum(starts - 1, 0)
+        full_q = np.hstack([log["base_pos"], log["base_quat"], log["q"]])
+        full_qd = np.hstack([log["base_lin_vel"], log["base_ang_vel"], log["qd"]])
+        cmd = log[cmd_name]
+        tau_prev = log["tau_m"] if "tau_m" in log else np.zeros((T, D))
+        # all (candidate, window) pairs, candidate-major, in batches of at most max_worlds worlds
+        pairs = np.stack(np.meshgrid(np.arange(C), np.arange(W), indexing="ij"), -1).reshape(-1, 2)
+        n_eng = min(len(pairs), cfg.max_worlds)
+        friction = any(np.any(c["coulomb"] != 0) or np.any(c["viscous"] != 0) for c in cands)
+        engine = self._engine(setup, ctype, dt, substeps, n_eng, friction)
+        t0 = _time.perf_counter()
+        traj_q = np.empty((len(pairs), k + 1, full_q.shape[1]))
+        traj_qd = np.empty((len(pairs), k + 1, full_qd.shape[1]))
+        for b0 in range(0, len(pairs), n_eng):
+            idx = np.arange(b0, min(b0 + n_eng, len(pairs)))
+            pad = np.r_[idx, np.full(n_eng - idx.size, idx[0], dtype=np.int64)]
+            p = pairs[pad]
+            wins = p[:, 1]
+            engine.set_params(world_params(cands, p))
+            tq, tqd = engine.run(full_q[starts[wins]], full_qd[starts[wins]], tau_prev[prev_rows[wins]],
+                                 np.transpose(cmd[rows[wins]], (1, 0, 2)))
+            traj_q[idx] = np.transpose(tq, (1, 0, 2))[: idx.size]
+            traj_qd[idx] = np.transpose(tqd, (1, 0, 2))[: idx.size]
+        wall = _time.perf_counter() - t0
+        wq = traj_q.reshape(C, W, k + 1, -1)
+        wqd = traj_qd.reshape(C, W, k + 1, -1)
+        # samples: row 0 = the measurement, row s_w + h (h = 1..k) = window w at horizon h
+        pred_q = np.repeat(full_q[None], C, axis=0)
+        pred_qd = np.repeat(full_qd[None], C, axis=0)
+        for w, s in enumerate(starts):
+            h = np.arange(1, min(k, T - 1 - s) + 1)
+            pred_q[:, s + h] = wq[:, w, h]
+            pred_qd[:, s + h] = wqd[:, w, h]
+        measured, predicted = prediction_channels(full_q, full_qd, pred_q, pred_qd)
+        return ShootingResult(candidates=[dict(c) for c in self.candidates], k=k, window_starts=starts,
+                              horizon=horizon, time=log.time.copy(), joint_names=tuple(log.joint_names),
+                              measured=measured, predicted=predicted, windows_q=wq, windows_qd=wqd,
+                              splits={"train": train, "held": held}, phases=phases, wall_s=wall,
+                              command_timing=timing, control_type=ctype, substeps=substeps,
+                              cost_channels=tuple(cfg.cost_channels))
+
+    def _engine(self, setup: TaskSetup, ctype: str, dt: float, substeps: int, n: int, friction: bool):
+        from legged_tendon.kernels.chain import ChainConfig
+        from legged_tendon.sim.world import SimSettings
+        from legged_tendon.sysid.newton_shooting import ShootingEngine
+
+        M = setup.params.joints_per_leg
+        chain_cfg = ChainConfig(control_type=ctype, action_scale=(1.0,) * M, kp=setup.kp, kd=setup.kd,
+                                default_q=(0.0,) * M, **setup.actuator)
+        sim = dict(setup.sim)
+        sim.pop("dt")
+        settings = SimSettings(dt=dt, substeps=substeps, **sim)
+        key = (setup.task, self.params is None, chain_cfg, settings, n, friction, self.config.device,
+               self.config.use_graph)
+        cached = self._engines.get(key)
+        if cached is None or (self.params is not None and cached[0] is not self.params):
+            self._engines.clear()  # one engine at a time: each holds a full Newton model
+            engine = ShootingEngine(setup.mjcf, setup.default_q, setup.base_height, setup.params, chain_cfg, settings,
+                                    n, friction=friction, device=self.config.device or default_device(),
+                                    use_graph=self.config.use_graph)
+            cached = self._engines[key] = (self.params, engine)
+        return cached[1]
+
+
+def evaluate_candidates(log: Log, candidates: Sequence[Mapping], config: ShootingConfig | None = None,
+                        params: ActuatorParams | None = None, engine_cache: dict | None = None) -> CandidateScores:
+    """Training and held-out cost of every candidate on ``log`` (one batched replay): a coarse fit.
+    ``CandidateScores.ranking()`` orders them by held-out cost."""
+    return NewtonBackend(candidates, config, params, engine_cache=engine_cache).run(log).scores()
+
+
+def compare_whole_robot(log: Log, backend: NewtonBackend):
+    """(joints, base) CompareResults of the backend's selected candidate."""
+    from legged_tendon.sysid.compare import compare_prediction
+
+    return compare_prediction(backend.predict(log)), compare_prediction(backend.predict_base(log))

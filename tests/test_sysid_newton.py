@@ -1,0 +1,233 @@
+"""Whole-robot compare in Newton by k-step multiple shooting (``sysid.newton_backend``), on the CPU.
+
+The log is made by the simulator itself: 3 s (150 samples at 50 Hz) of the biped_jump env under a
+scripted crouch, recorded by ``rl.rollout.record`` with every motor at strength 0.9 (the "true"
+parameter). One replay of 6 candidates x 15 windows (k = 10) = 90 Newton worlds is shared by the
+tests; a second backend reuses its simulator (same world count) to replay with the wrong command
+timing. Expected numbers are written out here, never taken from the code under test.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import warp as wp
+
+from legged_tendon.measurements import Log, LogError
+from legged_tendon.sysid.compare import compare, compare_prediction
+from legged_tendon.sysid.newton_backend import (
+    NewtonBackend,
+    ShootingConfig,
+    compare_whole_robot,
+    evaluate_candidates,
+    quat_to_rpy,
+)
+from legged_tendon.sysid.newton_candidates import candidate_grid, normalise_candidate
+from legged_tendon.sysid.phases import PHASES
+
+pytestmark = pytest.mark.slow
+
+SECONDS, RATE, TRUE_STRENGTH = 3.0, 50.0, 0.9
+K = 10
+# strength grid with the truth inside (index 2), then two wrong models at the true strength
+CANDS = candidate_grid(strength=[0.7, 0.8, 0.9, 1.0]) + [{"strength": 0.9, "lam": 0.3},
+                                                         {"strength": 0.9, "coulomb": 2.0}]
+TRUE = 2
+
+
+@pytest.fixture(scope="module")
+def log(device) -> Log:
+    from legged_tendon.sysid.newton_logs import record_crouch_log
+
+    lg = record_crouch_log(seconds=SECONDS, strength=TRUE_STRENGTH, device=device)
+    assert lg.num_samples == 150 and lg.rate_hz == RATE
+    return lg
+
+
+@pytest.fixture(scope="module")
+def cache() -> dict:
+    return {}
+
+
+@pytest.fixture(scope="module")
+def backend(cache, device) -> NewtonBackend:
+    return NewtonBackend(CANDS, ShootingConfig(k=K, device=device), engine_cache=cache)
+
+
+@pytest.fixture(scope="module")
+def result(backend, log):
+    return backend.result(log)
+
+
+def full_state(log: Log) -> np.ndarray:
+    return np.hstack([log["base_pos"], log["base_quat"], log["q"]])
+
+
+# ---------------------------------------------------------------------------------------- fit
+def test_true_parameters_fit_near_100(backend, log, result):
+    # the backend protocol: compare() picks the candidate with the lowest training cost (the truth)
+    res = compare(log, backend)
+    assert res.prediction.backend == f"newton(k={K})"
+    for ch in ("q", "qd"):
+        for split in ("train", "held"):
+            assert res.fit(ch, split=split) > 99.9, (ch, split, res.fit(ch, split=split))
+    joints, base = compare_whole_robot(log, backend)
+    for ch in ("base_pos", "base_rpy", "base_lin_vel", "base_ang_vel"):
+        assert base.fit(ch) > 99.5, (ch, base.fit(ch))
+    assert base.prediction.joint_names == ("x", "y", "z")
+    # every sample of this log has both feet down: one phase, tabulated per split
+    assert set(result.phases) == {"stance"} and set(result.phases) <= set(PHASES)
+    assert joints.fit("q", phase="stance") > 99.9
+    assert result.command_timing == "end" and result.control_type == "P" and result.substeps == 4
+
+
+def test_wrong_parameter_gives_clearly_lower_fit(result):
+    fit = {c: compare_prediction(result.prediction(c)).fit("q") for c in range(len(CANDS))}
+    for c in (0, 4, 5):  # strength 0.7; lambda 0.3 instead of 0.075; 2 N*m Coulomb friction on every joint
+        assert fit[c] < 97.0 and fit[c] < fit[TRUE] - 3.0, (CANDS[c], fit[c], fit[TRUE])
+    # closer strengths are better than farther ones on both sides of the truth
+    assert fit[0] < fit[1] < fit[TRUE] and fit[3] < fit[TRUE]
+
+
+def test_ranking_by_held_out_cost_puts_the_truth_first(log, cache, device):
+    scores = evaluate_candidates(log, CANDS, ShootingConfig(k=K, device=device), engine_cache=cache)
+    assert int(scores.ranking("held")[0]) == TRUE
+    assert scores.best == {"strength": 0.9}
+    assert scores.held_cost[TRUE] < 1e-4 < scores.held_cost.min(where=np.arange(len(CANDS)) != TRUE, initial=np.inf)
+    assert "strength=0.9" in scores.format_text().splitlines()[1]
+
+
+def test_windows_restart_from_the_measured_state(log, result):
+    starts = result.window_starts
+    np.testing.assert_array_equal(starts, np.arange(0, 149, K))
+    meas = full_state(log)[starts]
+    # the simulator's state right after each window's reset is the measurement (float32 storage)
+    for c in range(len(CANDS)):
+        np.testing.assert_allclose(result.windows_q[c, :, 0], meas, atol=1e-6)
+    np.testing.assert_allclose(result.windows_qd[0, :, 0],
+                               np.hstack([log["base_lin_vel"], log["base_ang_vel"], log["qd"]])[starts], atol=1e-5)
+    # the wrong model drifts within a window and is pulled back at every restart
+    rms = result.horizon_rms("q", candidate=0)
+    assert rms[0] == 0.0 and rms[1] < 0.25 * rms[K]
+    assert np.all(np.diff(rms[1:]) > 0)
+    # sample s_w + h is window w's prediction at horizon h = 1..k (a window start is the previous
+    # window's last prediction); sample 0 is the measurement and in neither split
+    np.testing.assert_array_equal(result.horizon[starts], [0] + [K] * 14)
+    np.testing.assert_array_equal(result.horizon[1:K + 2], list(range(1, K + 1)) + [1])
+    assert not (result.splits["train"] | result.splits["held"])[0]
+    assert result.splits["held"].sum() >= 40 and result.splits["train"].sum() >= 80
+
+
+def test_wrong_command_timing_lowers_the_fit(log, cache, device):
+    b = NewtonBackend([{"strength": 0.9}] * len(CANDS), ShootingConfig(k=K, device=device, command_timing="start"),
+                      engine_cache=cache)
+    res = b.result(log)
+    assert res.command_timing == "start"
+    assert compare_prediction(res.prediction(0)).fit("q") < 97.0
+
+
+def test_torque_mode_log_replays_tau_cmd(device):
+    """A T-mode rollout (motor torques 10 sin(3 pi t) N*m on every motor, strength 0.9; the robot sags to the
+    ground, which the replay must follow too) replayed from its logged tau_cmd."""
+    import torch
+
+    from legged_tendon.envs.registry import make_env
+    from legged_tendon.rl.play import eval_overrides
+    from legged_tendon.rl.rollout import record
+
+    o = eval_overrides(1, nominal=True)
+    o.update({"env.episode_length_s": 10.0, "control.control_type": "T", "asset.terminate_base_height": 0.0,
+              "asset.terminate_tilt": 100.0})
+    env, cfg = make_env("biped_jump", o, device=device, seed=0)
+    env.chain_strength.fill_(TRUE_STRENGTH)
+    amp = 10.0 / float(cfg.control.torque_scale)
+    ro = record(env, lambda _obs: torch.full((1, 10), amp * float(np.sin(3 * np.pi * float(env.episode_length_buf[0])
+                                                                          * env.dt))), 100)
+    assert not ro.done.any()
+    lg = ro.log(0, env.robot.name, env.joint_names, task="biped_jump")
+    # the logged command is the torque: tau_cmd = 10 sin(3 pi t) N*m at the step's end
+    np.testing.assert_allclose(lg["tau_cmd"][:, 0], 10 * np.sin(3 * np.pi * np.arange(100) * 0.02), atol=1e-4)
+    res = NewtonBackend([{"strength": 0.9}, {"strength": 1.0}],
+                        ShootingConfig(k=K, device=device, control_type="T", holdout_fraction=0.5)).run(lg)
+    assert res.control_type == "T"
+    fit = [compare_prediction(res.prediction(c)).fit("q") for c in range(2)]
+    assert fit[0] > 99.9 and fit[1] < fit[0] - 3.0, fit
+
+
+def test_base_orientation_channel_is_roll_pitch_yaw():
+    # 0.3 rad about y, then 0.2 rad about z (ZYX): q = q_z(0.2) * q_y(0.3), xyzw
+    cy, sy, cz, sz = np.cos(0.15), np.sin(0.15), np.cos(0.1), np.sin(0.1)
+    q = np.array([-sz * sy, cz * sy, sz * cy, cz * cy])
+    np.testing.assert_allclose(quat_to_rpy(q), [0.0, 0.3, 0.2], atol=1e-12)
+
+
+# ---------------------------------------------------------------------------------------- candidates
+def test_candidate_grid_and_defaults(params):
+    grid = candidate_grid({"K": 5e5}, strength=[0.8, 0.9], lam=[0.05, 0.1, 0.2])
+    assert len(grid) == 6 and grid[0] == {"K": 5e5, "strength": 0.8, "lam": 0.05}
+    assert grid[1] == {"K": 5e5, "strength": 0.8, "lam": 0.1}
+    full = normalise_candidate({"lam": 0.3}, params, 10)
+    # a scalar lambda goes to the tendon joints (knee, ankle of both legs); direct hips keep theirs (0)
+    np.testing.assert_array_equal(full["lam"], [0, 0, 0, 0.3, 0.3, 0, 0, 0, 0.3, 0.3])
+    np.testing.assert_array_equal(full["strength"], np.ones(10))
+    assert full["K"] == 6.5e5 and full["eps"] == 0.05
+
+
+def test_friction_kernel_matches_reference(device, rng):
+    from legged_tendon.sysid.newton_shooting import joint_friction_kernel
+
+    n, d = 64, 10
+    tau, qd = rng.normal(0, 20, (n, d)), rng.normal(0, 0.2, (n, d))
+    fc, b = rng.uniform(0, 3, (n, d)), rng.uniform(0, 1, (n, d))
+    arr = lambda x: wp.array(x.astype(np.float32), dtype=float, device=device)
+    out = wp.zeros((n, d), dtype=float, device=device)
+    wp.launch(joint_friction_kernel, dim=(n, d), inputs=[arr(tau), arr(qd), arr(fc), arr(b), 0.05], outputs=[out],
+              device=device)
+    expected = tau - fc * np.tanh(qd / 0.05) - b * qd  # written out: Coulomb (tanh sign, 0.05 rad/s) + viscous
+    np.testing.assert_allclose(out.numpy(), expected, rtol=1e-5, atol=1e-4)
+
+
+# ---------------------------------------------------------------------------------------- bad input
+def test_bad_input_raises_one_line_errors(log, backend):
+    chans = {k: v for k, v in log.channels.items() if k not in ("base_pos", "base_quat")}
+    with pytest.raises(LogError, match="base_pos") as e:
+        backend.run(Log(chans, log.meta))
+    assert "\n" not in str(e.value)
+    for bad_k in (0, -3, 2.5):
+        with pytest.raises(ValueError, match="k: expected an integer >= 1"):
+            ShootingConfig(k=bad_k)
+    with pytest.raises(ValueError, match="k: 150 samples per window do not fit a log of 150 samples"):
+        NewtonBackend([{}], replace(backend.config, k=150)).run(log)
+    with pytest.raises(ValueError, match=r"unknown parameter\(s\) \['stiffness'\]"):
+        NewtonBackend([{"stiffness": 1.0}], backend.config).run(log)
+    with pytest.raises(ValueError, match="candidate strength"):
+        NewtonBackend([{"strength": -1.0}], backend.config).run(log)
+    with pytest.raises(ValueError, match="command_timing"):
+        ShootingConfig(command_timing="middle")
+
+
+# ---------------------------------------------------------------------------------------- command line
+def test_workbench_compare_backend_newton(log, tmp_path, capsys, device):
+    import json
+
+    from legged_tendon.measurements import write_log
+    from legged_tendon.scripts.workbench import main
+
+    path = write_log(log, tmp_path / "crouch.npz")
+    rc = main(["compare", "--backend", "newton", "--log", str(path), "--k", str(K), "--device", device,
+               "--candidate", "strength=1.0", "--candidate", "strength=0.9", "--json", str(tmp_path / "fit.json")])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert "15 windows x 2 candidate(s) = 30 worlds" in out and "candidate: strength=0.9 (lowest training cost)" in out
+    q_row = next(line for line in out.splitlines() if line.startswith("q ") and " all " in line)
+    assert q_row.split()[3:5] == ["100.0", "100.0"], q_row
+    doc = json.loads((tmp_path / "fit.json").read_text())
+    assert doc["selected"] == 1 and doc["held_cost"][1] < doc["held_cost"][0]
+    # the actuator backend is the plain compare; a bad file is a one-line error with exit status 2
+    assert main(["compare", "--backend", "actuator", "--log", str(path)]) == 0
+    assert "tau_m" in capsys.readouterr().out
+    assert main(["compare", "--backend", "newton", "--log", str(tmp_path / "missing.npz")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("workbench.py compare: error: "), err
