@@ -102,3 +102,27 @@ def test_play_script_missing_run_is_one_line_error(capsys, tmp_path):
     err = capsys.readouterr().err
     assert code == 2
     assert "--load_run" in err and len(err.strip().splitlines()) == 1
+
+
+# ---------------------------------------------------------------------------------------- --set overrides
+def test_set_parses_literals_and_strings():
+    env, train = cli.parse_overrides(["env.sim.use_cuda_graph=False", "env.rewards.scales.alive=2.5",
+                                      "train.runner.run_name=abc", "env.env.num_envs = 8"])
+    assert env == {"sim.use_cuda_graph": False, "rewards.scales.alive": 2.5, "env.num_envs": 8}
+    assert train == {"runner.run_name": "abc"}
+
+
+def test_set_reaches_the_resolved_configs():
+    ap, args = parse(["--device", "cpu", "--set", "env.sim.use_cuda_graph=False", "--set", "train.seed=7"])
+    args = cli.check_args(ap, args)
+    assert args.env_overrides == {"sim.use_cuda_graph": False} and args.train_overrides == {"seed": 7}
+
+
+@pytest.mark.parametrize("item, needle", [("sim.dt=0.1", "env.<key>"), ("env.sim.dt", "env.<key>"),
+                                          ("model.sim.dt=1", "env.<key>"), ("env.sim.no_such_key=1", "no_such_key"),
+                                          ("env.nosection.x=1", "nosection"),
+                                          ("train.runner.bogus=1", "bogus")])
+def test_set_bad_items_are_one_line_errors(capsys, item, needle):
+    err = expect_exit(capsys, ["--device", "cpu", "--set", item], "--set", needle)
+    errors = [ln for ln in err.splitlines() if "error:" in ln]
+    assert len(errors) == 1 and "--set" in errors[0] and needle in errors[0]  # one line names the problem

@@ -59,7 +59,8 @@ def play(args: argparse.Namespace, log_root: Path | None = None) -> dict:
     ckpt = find_checkpoint(run_dir, args.checkpoint)
     num_envs = args.num_envs or (64 if args.device.startswith("cuda") else 16)
     print(f"[play] {ckpt} on {num_envs} envs for {args.seconds} s")
-    metrics, ro, env, runner = evaluate(args.task, run_dir, ckpt, eval_overrides(num_envs, args.nominal),
+    overrides = {**(getattr(args, "env_overrides", {}) or {}), **eval_overrides(num_envs, args.nominal)}
+    metrics, ro, env, runner = evaluate(args.task, run_dir, ckpt, overrides,
                                         args.device, args.seconds, args.seed or 0, record_bodies=not args.no_usd)
     print(format_metrics(metrics))
     out = Path(args.export_dir) if args.export_dir else run_dir / "exported"

@@ -1,8 +1,12 @@
-"""OnPolicyRunner with atomic checkpoints (temp file + rename) and the resolved configs saved."""
+"""OnPolicyRunner with atomic checkpoints (temp file + rename), a wall-clock budget and a clean stop on
+SIGTERM/SIGINT (a final checkpoint is written), and the resolved configs saved."""
 
 from __future__ import annotations
 
 import os
+import signal
+import threading
+import time
 from pathlib import Path
 
 import torch
@@ -11,9 +15,63 @@ from rsl_rl.runners import OnPolicyRunner
 from legged_tendon.rl.runs import write_json_atomic
 
 
+class _StopTraining(Exception):
+    """Raised after an iteration's logging when the time budget is spent or a stop was requested."""
+
+
 class Runner(OnPolicyRunner):
-    """rsl-rl-lib's OnPolicyRunner; checkpoints can never be left half-written, and multi-process
-    training also runs on the CPU (gloo backend) besides rsl-rl-lib's NCCL/GPU path."""
+    """rsl-rl-lib's OnPolicyRunner; checkpoints can never be left half-written, multi-process training
+    also runs on the CPU (gloo backend) besides rsl-rl-lib's NCCL/GPU path, and ``learn`` can stop
+    early, after a whole iteration and with a final checkpoint, on a wall-clock budget or on
+    SIGTERM/SIGINT (``timeout``, a cluster's pre-emption notice, Ctrl-C)."""
+
+    stop_reason: str | None = None
+
+    def learn(self, num_learning_iterations: int, init_at_random_ep_len: bool = False,
+              max_time_s: float | None = None) -> None:
+        """rsl-rl-lib's learning loop for ``num_learning_iterations`` iterations, or until ``max_time_s``
+        seconds (wall clock, from this call) have passed or SIGTERM/SIGINT arrived; then the current
+        iteration finishes, ``model_<it>.pt`` is saved and ``stop_reason`` says why it stopped."""
+        if max_time_s is not None and max_time_s <= 0:
+            raise ValueError(f"max_time_s must be > 0 seconds, got {max_time_s}")
+        deadline = None if max_time_s is None else time.monotonic() + max_time_s
+        self.stop_reason = None
+        signalled: list[str] = []
+        log = self.logger.log
+
+        def log_then_check(*a, **k):
+            log(*a, **k)
+            reason = signalled[0] if signalled else ("time budget" if deadline and time.monotonic() >= deadline
+                                                      else None)
+            if self.is_distributed:  # every rank stops after the same iteration
+                import torch.distributed as dist
+
+                flag = torch.tensor([1.0 if reason else 0.0], device=self.device)
+                dist.all_reduce(flag, op=dist.ReduceOp.MAX)
+                reason = reason or ("another rank stopped" if flag.item() > 0 else None)
+            if reason:
+                self.stop_reason = reason
+                raise _StopTraining
+
+        def on_signal(signum, _frame):
+            signalled.append(signal.Signals(signum).name)
+
+        handlers = {}
+        if threading.current_thread() is threading.main_thread():
+            handlers = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
+        self.logger.log = log_then_check
+        try:
+            super().learn(num_learning_iterations, init_at_random_ep_len=init_at_random_ep_len)
+        except _StopTraining:
+            it = self.current_learning_iteration
+            print(f"[train] stopping after iteration {it}: {self.stop_reason}")
+            if self.logger.writer is not None:
+                self.save(os.path.join(self.logger.log_dir, f"model_{it}.pt"))
+                self.logger.stop_logging_writer()
+        finally:
+            self.logger.log = log
+            for s, h in handlers.items():
+                signal.signal(s, h)
 
     def _configure_multi_gpu(self) -> None:
         world = int(os.getenv("WORLD_SIZE", "1"))

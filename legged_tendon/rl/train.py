@@ -45,9 +45,11 @@ def build(args: argparse.Namespace, log_root: Path | None = None):
     if world > 1 and args.device.startswith("cuda"):
         args.device = f"cuda:{local_rank}"
     task = get_task(args.task)
-    env_over = {"env.num_envs": args.num_envs} if args.num_envs else {}
+    env_over = dict(getattr(args, "env_overrides", {}) or {})
+    if args.num_envs:
+        env_over["env.num_envs"] = args.num_envs
     env_cfg = resolve(task.env_cfg, env_over)
-    train_over = {}
+    train_over = dict(getattr(args, "train_overrides", {}) or {})
     if args.seed is not None:
         train_over["seed"] = args.seed
     if args.max_iterations is not None:
@@ -82,7 +84,7 @@ def train(args: argparse.Namespace, log_root: Path | None = None) -> Path:
     t0 = time.time()
     runner, env, run_dir, iters = build(args, log_root)
     print(f"[train] task={args.task} envs={env.num_envs} device={args.device} iterations={iters} -> {run_dir}")
-    runner.learn(iters, init_at_random_ep_len=True)
+    runner.learn(iters, init_at_random_ep_len=True, max_time_s=getattr(args, "max_time_s", None))
     print(f"[train] done in {time.time() - t0:.1f} s; checkpoints in {run_dir}")
     if getattr(runner, "is_distributed", False):
         import torch.distributed as dist

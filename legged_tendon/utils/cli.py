@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import ast
 import re
 import warnings
 
 import torch
 
-from legged_tendon.envs.registry import task_names
+from legged_tendon.envs.base.config import ConfigError, resolve
+from legged_tendon.envs.registry import get_task, task_names
 
 CPU_DEFAULT_ENVS = 64
 
@@ -27,7 +29,26 @@ def base_parser(description: str) -> argparse.ArgumentParser:
     ap.add_argument("--experiment_name", default=None, help="logs/<experiment_name>/ (default: the task's)")
     ap.add_argument("--run_name", default=None, help="suffix of the run folder")
     ap.add_argument("--log_root", default=None, help="folder holding logs/<experiment>/ (default: repo logs/)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="config override, repeatable: env.<section>.<key>=V or train.<section>.<key>=V "
+                         "(V a Python literal, else a string), e.g. env.sim.use_cuda_graph=False")
     return ap
+
+
+def parse_overrides(items: list[str]) -> tuple[dict, dict]:
+    """``--set`` items -> (env overrides, train overrides) with dotted keys; ValueError names a bad item."""
+    env, train = {}, {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        target, dot, rest = key.strip().partition(".")
+        if not sep or not dot or not rest or target not in ("env", "train"):
+            raise ValueError(f"--set {item!r}: expected env.<key>=VALUE or train.<key>=VALUE")
+        try:
+            value = ast.literal_eval(raw.strip())
+        except (ValueError, SyntaxError):
+            value = raw.strip()
+        (env if target == "env" else train)[rest] = value
+    return env, train
 
 
 def check_args(ap: argparse.ArgumentParser, args: argparse.Namespace) -> argparse.Namespace:
@@ -38,6 +59,13 @@ def check_args(ap: argparse.ArgumentParser, args: argparse.Namespace) -> argpars
         v = getattr(args, name)
         if v is not None and v < 1:
             ap.error(f"--{name} must be >= 1, got {v}")
+    try:
+        args.env_overrides, args.train_overrides = parse_overrides(getattr(args, "set", []) or [])
+        task = get_task(args.task)
+        resolve(task.env_cfg, args.env_overrides)  # unknown keys fail here, before anything is built
+        resolve(task.train_cfg, args.train_overrides)
+    except (ValueError, ConfigError) as exc:
+        ap.error(f"--set: {exc}" if not str(exc).startswith("--set") else str(exc))
     if args.device is None:
         args.device = "cuda:0" if torch.cuda.is_available() else "cpu"
         if args.device == "cpu":
