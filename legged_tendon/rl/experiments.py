@@ -8,24 +8,40 @@ tendon chain with hidden effects the policies never saw), and writes a Markdown 
 ``Budget.close_loop`` every biped_jump policy also goes through ``rl.closed_loop``: identify the plant
 from its rollout with the workbench, retrain on the identified model, report the model-to-plant gap
 before and after.
+
+``run_experiments(budget, out, jobs=N)`` with N > 1 runs the (task, seed) units as N concurrent
+worker processes (``python -m legged_tendon.scripts.experiments --only TASK SEED ...``); each writes
+its results entry and figure rollouts to ``out``/parts/ and the parent merges them into the same
+results dict the sequential path builds (both go through ``run_unit`` and ``merge_units``).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import pickle
+import re
+import signal
+import subprocess
+import sys
+import threading
 import time
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from legged_tendon.rl.closed_loop import LoopConfig, close_loop, report_section
 from legged_tendon.rl.figures import compare_figure
 from legged_tendon.rl.metrics import METRIC_LABELS
 from legged_tendon.rl.play import eval_overrides, evaluate
 from legged_tendon.rl.runs import find_checkpoint, write_json_atomic
 from legged_tendon.rl.train import train
+
+if TYPE_CHECKING:  # rl.closed_loop pulls in the workbench and SciPy (seconds per worker): imported where used
+    from legged_tendon.rl.closed_loop import LoopConfig
 
 TASKS = ("biped_jump", "biped_jump_static", "biped_jump_direct")
 LABELS = {"biped_jump": "ours (coupling + error model + dynamic bound)",
@@ -55,9 +71,24 @@ class Budget:
     close_loop: bool = False         # identify the plant, retrain, gap before/after (biped_jump only)
     close_loop_iterations: int = 0   # PPO iterations of the warm-started retraining; 0 = ``iterations``
     close_loop_envs: int = 4         # envs of the identification rollout (eval_seconds each)
+    max_time_s: float | None = None  # wall-clock budget of each training's learning loop, s (None: no limit)
+
+    def to_json(self) -> str:
+        """The budget as one JSON string (``from_json`` gives it back; plant values are JSON scalars)."""
+        return json.dumps({**asdict(self), "seeds": list(self.seeds)}, sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str) -> Budget:
+        """The budget written by ``to_json``."""
+        d = json.loads(text)
+        if not isinstance(d, dict):
+            raise TypeError(f"a budget is a JSON object, got {type(d).__name__}")
+        return cls(**{**d, **({"seeds": tuple(d["seeds"])} if "seeds" in d else {})})
 
     def loop_config(self) -> LoopConfig:
         """The close-loop settings of this budget."""
+        from legged_tendon.rl.closed_loop import LoopConfig
+
         return LoopConfig(iterations=self.close_loop_iterations or self.iterations, num_envs=self.num_envs,
                           eval_envs=self.eval_envs, eval_seconds=self.eval_seconds, id_envs=self.close_loop_envs,
                           id_seconds=self.eval_seconds, device=self.device)
@@ -67,10 +98,222 @@ CLOSE_LOOP_TASK = "biped_jump"  # the paper's method; its training model is the 
 
 
 def _train(task: str, seed: int, b: Budget, log_root: Path) -> Path:
+    # The run folder is log_root/<task's experiment_name>/<stamp>_exp_s<seed>: the experiment name differs per
+    # task and the run name per seed, so concurrent units never share a folder even within the same second.
     args = argparse.Namespace(task=task, num_envs=b.num_envs, seed=seed, max_iterations=b.iterations,
                               device=b.device, headless=True, resume=False, load_run=None, checkpoint=None,
-                              experiment_name=None, run_name=f"exp_s{seed}", distributed=False, log_root=None)
+                              experiment_name=None, run_name=f"exp_s{seed}", distributed=False, log_root=None,
+                              max_time_s=b.max_time_s, set=[], env_overrides={}, train_overrides={})
     return train(args, log_root)
+
+
+def iterations_run(ckpt: Path) -> int:
+    """PPO iterations a fresh (not resumed) training made: its final checkpoint is model_<last>.pt, 0-based."""
+    stem = ckpt.stem
+    if not stem.startswith("model_") or not stem[6:].isdigit():
+        raise ValueError(f"{ckpt}: not a model_<iteration>.pt checkpoint")
+    return int(stem[6:]) + 1
+
+
+@dataclass
+class UnitResult:
+    """What one (task, seed) unit contributes to the results: its runs entry, its close-loop entry (or None)
+    and, for the first seed, the (model, plant) rollouts the figures need (else None)."""
+
+    task: str
+    seed: int
+    entry: dict
+    close_loop: dict | None = None
+    rollouts: tuple | None = None
+
+    @property
+    def key(self) -> str:
+        return f"{self.task}/{self.seed}"
+
+
+def run_unit(task: str, seed: int, b: Budget, out: Path, progress: Callable[[str], None] = print) -> UnitResult:
+    """Train one (task, seed), evaluate it on the model and on the plant, close the loop if the budget says so."""
+    progress(f"[experiments] train {task} seed {seed} ({b.iterations} it x {b.num_envs} envs"
+             + (f", at most {b.max_time_s:g} s" if b.max_time_s else "") + ")")
+    t0 = time.time()
+    run_dir = _train(task, seed, b, out / "logs")
+    train_s = time.time() - t0
+    ckpt = find_checkpoint(run_dir)
+    ev = eval_overrides(b.eval_envs, nominal=True)
+    m_model, ro_model, _, _ = evaluate(task, run_dir, ckpt, ev, b.device, b.eval_seconds, seed)
+    m_plant, ro_plant, _, _ = evaluate(task, run_dir, ckpt, {**ev, **b.plant}, b.device, b.eval_seconds, seed)
+    entry = {"task": task, "seed": seed, "run_dir": str(run_dir), "model": m_model, "plant": m_plant,
+             "iterations": iterations_run(ckpt), "train_s": train_s}
+    loop = None
+    if b.close_loop and task == CLOSE_LOOP_TASK:
+        from legged_tendon.rl.closed_loop import close_loop
+
+        progress(f"[experiments] close the loop: {task} seed {seed}")
+        loop = close_loop(task, run_dir, ckpt, b.plant, b.loop_config(), out / "close_loop" / f"{task}_s{seed}",
+                          seed=seed, original={"model": m_model, "plant": m_plant}, progress=progress)
+    return UnitResult(task, seed, entry, loop, (ro_model, ro_plant) if seed == b.seeds[0] else None)
+
+
+def units(b: Budget) -> list[tuple[str, int]]:
+    """Every (task, seed) of the budget, in the order the sequential path runs them."""
+    return [(task, seed) for task in TASKS for seed in b.seeds]
+
+
+def merge_units(b: Budget, parts: Iterable[UnitResult]) -> tuple[dict, dict]:
+    """(results without wall clock and figures, task -> (model, plant) rollouts) from the units' results;
+    every unit of the budget must be there exactly once."""
+    by_key = {}
+    for u in parts:
+        if u.key in by_key:
+            raise ValueError(f"unit {u.key} given twice")
+        by_key[u.key] = u
+    want = [f"{t}/{s}" for t, s in units(b)]
+    if missing := [k for k in want if k not in by_key]:
+        raise ValueError(f"no results for unit(s) {', '.join(missing)}")
+    if extra := sorted(set(by_key) - set(want)):
+        raise ValueError(f"unit(s) {', '.join(extra)} are not in the budget")
+    results: dict = {"budget": {**asdict(b), "seeds": list(b.seeds)}, "runs": {}}
+    rollouts = {}
+    for k in want:
+        u = by_key[k]
+        results["runs"][k] = u.entry
+        if u.close_loop is not None:
+            results.setdefault("close_loop", {})[k] = u.close_loop
+        if u.rollouts is not None:
+            rollouts[u.task] = u.rollouts
+    return results, rollouts
+
+
+def part_path(out: Path, task: str, seed: int, suffix: str = ".pkl") -> Path:
+    """<out>/parts/<task>_s<seed><suffix>: where a worker leaves its unit's result (and its output log)."""
+    return out / "parts" / f"{task}_s{seed}{suffix}"
+
+
+def write_part(path: Path, unit: UnitResult) -> Path:
+    """Pickle a unit's result through a temp file + rename (the parent never reads half a file)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        pickle.dump(unit, f)
+    os.replace(tmp, path)
+    return path
+
+
+def read_part(path: Path) -> UnitResult:
+    """A unit's result written by ``write_part``."""
+    with open(path, "rb") as f:
+        return pickle.load(f)
+
+
+def run_worker(b: Budget, out: Path, task: str, seed: int, progress: Callable[[str], None] = print) -> Path:
+    """Worker mode: run one unit and leave its result in <out>/parts/; returns the part's path."""
+    return write_part(part_path(out, task, seed), run_unit(task, seed, b, out, progress))
+
+
+def worker_argv(b: Budget, out: Path, task: str, seed: int) -> list[str]:
+    """Command-line arguments of ``legged_tendon.scripts.experiments`` that run one unit as a worker."""
+    return ["--only", task, str(seed), "--budget_json", b.to_json(), "--out", str(out)]  # workers share our cwd
+
+
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
+
+
+def _echoed(line: str, in_traceback: bool) -> str | None:
+    """A worker's output line as echoed by the parent (colour codes and padding removed), or None if not echoed:
+    lines starting with "[", rsl_rl's "Learning iteration" lines, and everything from a traceback on."""
+    s = _ANSI.sub("", line).rstrip()
+    if in_traceback:
+        return s
+    s = s.strip()
+    return s if s.startswith(("[", "Traceback")) or "Learning iteration" in s else None
+
+
+class UnitFailed(RuntimeError):
+    """A worker exited non-zero, or the run was interrupted by a signal."""
+
+
+def run_parallel(b: Budget, out: Path, jobs: int, progress: Callable[[str], None] = print,
+                 only: Sequence[tuple[str, int]] | None = None) -> list[UnitResult]:
+    """Run every unit (or the (task, seed) units in ``only``) as one of at most ``jobs`` concurrent workers;
+    returns their results in that order.
+
+    Each worker's full output goes to <out>/parts/<task>_s<seed>.log; lines starting with "[", rsl_rl's
+    "Learning iteration" lines and tracebacks are echoed with a "[task/seed]" prefix. If a worker fails, no
+    further unit starts, the running ones finish (their checkpoints and parts stay on disk), then
+    ``UnitFailed`` names the first failed unit. SIGTERM/SIGINT are forwarded to the running workers (their
+    training stops after the current iteration with a checkpoint), no further unit starts, and
+    ``UnitFailed`` is raised once they have exited."""
+    chosen = list(units(b) if only is None else only)
+    todo = list(chosen)
+    total = len(todo)
+    if not todo:
+        return []
+    progress(f"[experiments] {total} units on up to {jobs} worker processes")
+    for task, seed in todo:
+        part_path(out, task, seed).unlink(missing_ok=True)
+    part_path(out, *todo[0]).parent.mkdir(parents=True, exist_ok=True)
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    env.setdefault("OMP_NUM_THREADS", str(max(1, (os.cpu_count() or 1) // jobs)))
+    lock = threading.Lock()
+    running: dict[tuple[str, int], tuple[subprocess.Popen, threading.Thread]] = {}
+    failed: list[tuple[str, int, int]] = []  # (task, seed, exit code)
+    signalled: list[int] = []
+
+    def pump(key: str, proc: subprocess.Popen, log: Path) -> None:
+        tb = False
+        with open(log, "w") as f:
+            for line in proc.stdout:
+                f.write(line)
+                tb = tb or line.startswith("Traceback")
+                if (shown := _echoed(line, tb)) is not None:
+                    with lock:
+                        progress(f"[{key}] {shown}")
+
+    def forward(signum, _frame) -> None:
+        signalled.append(signum)
+        for proc, _ in list(running.values()):
+            if proc.poll() is None:
+                proc.send_signal(signum)
+
+    main = threading.current_thread() is threading.main_thread()
+    old = {s: signal.signal(s, forward) for s in (signal.SIGTERM, signal.SIGINT)} if main else {}
+    try:
+        while todo or running:
+            while todo and len(running) < jobs and not failed and not signalled:
+                task, seed = todo.pop(0)
+                key = f"{task}/{seed}"
+                proc = subprocess.Popen([sys.executable, "-m", "legged_tendon.scripts.experiments",
+                                         *worker_argv(b, out, task, seed)], stdout=subprocess.PIPE,
+                                        stderr=subprocess.STDOUT, text=True, bufsize=1, env=env)
+                th = threading.Thread(target=pump, args=(key, proc, part_path(out, task, seed, ".log")), daemon=True)
+                th.start()
+                running[(task, seed)] = (proc, th)
+            if (failed or signalled) and not running:
+                break
+            time.sleep(0.1)
+            for (task, seed), (proc, th) in list(running.items()):
+                if proc.poll() is not None:
+                    th.join()
+                    del running[(task, seed)]
+                    if proc.returncode != 0:
+                        failed.append((task, seed, proc.returncode))
+                    with lock:
+                        progress(f"[experiments] {task}/{seed} {'finished' if proc.returncode == 0 else 'FAILED'} "
+                                 f"({total - len(todo) - len(running)}/{total} units done or failed)")
+    finally:
+        for proc, _ in running.values():  # only left here if the loop itself raised: stop the workers too
+            proc.terminate()
+            proc.wait()
+        for s, h in old.items():
+            signal.signal(s, h)
+    if signalled:
+        raise UnitFailed(f"experiments interrupted by {signal.Signals(signalled[0]).name}; checkpoints of the "
+                         f"running units are under {out / 'logs'}")
+    if failed:
+        task, seed, rc = failed[0]
+        raise UnitFailed(f"experiments: unit {task}/{seed} failed (exit code {rc}); its output: "
+                         f"{part_path(out, task, seed, '.log')}")
+    return [read_part(part_path(out, task, seed)) for task, seed in chosen]
 
 
 def _mean_std(rows: list[dict], key: str) -> tuple[float, float]:
@@ -78,30 +321,22 @@ def _mean_std(rows: list[dict], key: str) -> tuple[float, float]:
     return float(v.mean()), float(v.std())
 
 
-def run_experiments(b: Budget, out: Path, progress=print) -> dict:
-    """Train, evaluate on model and plant, write ``out``/results.json and figures; returns the results."""
+def run_experiments(b: Budget, out: Path, progress=print, jobs: int = 1) -> dict:
+    """Train, evaluate on model and plant, write ``out``/results.json and figures; returns the results.
+
+    ``jobs`` > 1 runs that many units at once in worker processes (``run_parallel``); the results are the
+    same dict as with ``jobs=1``. Needs all three TASKS (the figures compare them)."""
+    if jobs < 1:
+        raise ValueError(f"jobs must be >= 1, got {jobs}")
+    if len(set(b.seeds)) != len(b.seeds):
+        raise ValueError(f"seeds must be distinct, got {list(b.seeds)}")
     out.mkdir(parents=True, exist_ok=True)
-    log_root = out / "logs"
-    results: dict = {"budget": {**asdict(b), "seeds": list(b.seeds)}, "runs": {}}
-    rollouts = {}
     t0 = time.time()
-    for task in TASKS:
-        for seed in b.seeds:
-            progress(f"[experiments] train {task} seed {seed} ({b.iterations} it x {b.num_envs} envs)")
-            run_dir = _train(task, seed, b, log_root)
-            ckpt = find_checkpoint(run_dir)
-            ev = eval_overrides(b.eval_envs, nominal=True)
-            m_model, ro_model, _, _ = evaluate(task, run_dir, ckpt, ev, b.device, b.eval_seconds, seed)
-            m_plant, ro_plant, _, _ = evaluate(task, run_dir, ckpt, {**ev, **b.plant}, b.device, b.eval_seconds, seed)
-            results["runs"][f"{task}/{seed}"] = {"task": task, "seed": seed, "run_dir": str(run_dir),
-                                                "model": m_model, "plant": m_plant}
-            if b.close_loop and task == CLOSE_LOOP_TASK:
-                progress(f"[experiments] close the loop: {task} seed {seed}")
-                results.setdefault("close_loop", {})[f"{task}/{seed}"] = close_loop(
-                    task, run_dir, ckpt, b.plant, b.loop_config(), out / "close_loop" / f"{task}_s{seed}", seed=seed,
-                    original={"model": m_model, "plant": m_plant}, progress=progress)
-            if seed == b.seeds[0]:
-                rollouts[task] = (ro_model, ro_plant)
+    if jobs == 1:
+        parts = [run_unit(task, seed, b, out, progress) for task, seed in units(b)]
+    else:
+        parts = run_parallel(b, out, jobs, progress)
+    results, rollouts = merge_units(b, parts)
     results["wall_clock_s"] = time.time() - t0
     fig_dir = out / "img"
     figs = {}
@@ -156,17 +391,35 @@ def claims(s: dict) -> list[str]:
     return lines
 
 
+def training_table(results: dict) -> list[str]:
+    """Markdown lines: PPO iterations actually run and training wall clock (s) of every run ("-" if unknown)."""
+    lines = ["## Training per run", "",
+             ("PPO iterations that ran (a time budget can stop a training early) and each training's wall clock "
+              "(environment build + learning loop; runs started with --jobs share the machine)."),
+             "", "| task | seed | iterations | wall-clock s |", "| --- | --- | --- | --- |"]
+    for r in results["runs"].values():
+        it, ts = r.get("iterations"), r.get("train_s")
+        lines.append(f"| {r['task']} | {r['seed']} | {'-' if it is None else it} | "
+                     f"{'-' if ts is None else f'{ts:.1f}'} |")
+    return lines + [""]
+
+
 def write_report(results: dict, path: Path, command: str, hardware: str) -> Path:
     """docs/results.md-style Markdown: budget, tables (model, plant, drop), claims, figures."""
+    from legged_tendon.rl.closed_loop import report_section
+
     s = summary(results)
     b = results["budget"]
     lines = ["# Paper experiments in simulation", "",
              f"Command: `{command}`  ", f"Hardware: {hardware}  ",
              f"Budget per policy: {b['iterations']} PPO iterations x {b['num_envs']} envs x 24 steps, seeds "
              f"{b['seeds']}; evaluation {b['eval_envs']} envs x {b['eval_seconds']} s, no noise, no pushes, "
-             f"nominal model. Wall-clock {results['wall_clock_s'] / 60:.1f} min.", "",
+             f"nominal model." + (f" Training time-boxed at {b['max_time_s']:g} s per run (wall clock of the "
+                                  "learning loop)." if b.get("max_time_s") else "")
+             + f" Wall-clock {results['wall_clock_s'] / 60:.1f} min.", "",
              "Plant (hidden effects, same for every policy; the direct policy's joint commands go through the "
              "coupled chain as its deployment would): " + ", ".join(f"`{k}={v}`" for k, v in b["plant"].items()), ""]
+    lines += training_table(results)
     for where, title in (("model", "On the training model"), ("plant", "On the plant"),
                          ("drop", "Drop from model to plant (plant - model)")):
         lines += [f"## {title}", "", "| metric | unit | " + " | ".join(s) + " |",
@@ -200,6 +453,31 @@ def main_args(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--close_loop_iterations", type=int, default=0,
                     help="PPO iterations of the warm-started retraining (default: --iterations)")
     ap.add_argument("--close_loop_envs", type=int, default=4, help="envs of the identification rollout")
+    ap.add_argument("--jobs", type=int, default=1,
+                    help="(task, seed) units run at once, each in its own process (default 1: one after another)")
+    ap.add_argument("--max_time_s", type=float, default=None,
+                    help="wall-clock budget of each training's learning loop, s: it stops after the iteration that "
+                         "passes it and saves a checkpoint (the close-loop retraining is not time-boxed)")
+    # worker mode of --jobs (one unit; the parent passes its budget as JSON)
+    ap.add_argument("--only", nargs=2, metavar=("TASK", "SEED"), default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--budget_json", default=None, help=argparse.SUPPRESS)
+
+
+def worker_from_args(args: argparse.Namespace) -> tuple[Budget, Path, str, int]:
+    """(budget, out, task, seed) of a worker's arguments (``worker_argv``); ValueError names a bad one."""
+    task, seed_text = args.only
+    if task not in TASKS:
+        raise ValueError(f"--only: unknown task {task!r} (expected one of {', '.join(TASKS)})")
+    if args.budget_json is None:
+        raise ValueError("--only needs --budget_json")
+    try:
+        seed = int(seed_text)
+        b = Budget.from_json(args.budget_json)
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"--only/--budget_json: {exc}") from None
+    if seed not in b.seeds:
+        raise ValueError(f"--only: seed {seed} is not among the budget's seeds {list(b.seeds)}")
+    return b, Path(args.out), task, seed
 
 
 def load_results(path: Path) -> dict:

@@ -3,12 +3,14 @@
     python legged_tendon/scripts/experiments.py --device cuda:0                # full budget (GPU)
     python legged_tendon/scripts/experiments.py --smoke --out /tmp/exp         # tiny CPU budget (CI)
     python legged_tendon/scripts/experiments.py --device cuda:0 --close_loop   # + identify, retrain, gap
+    python legged_tendon/scripts/experiments.py --device cuda:0 --jobs 3 --max_time_s 900  # 3 runs at once, 15 min each
 
 Trains biped_jump, biped_jump_static and biped_jump_direct with the same budget and seeds,
 evaluates each on its training model and on the plant, writes <out>/results.json, figures and a
 Markdown report (docs/results.md for a full run). ``--close_loop`` adds rl.closed_loop for every
 biped_jump policy (identify the plant with the workbench, retrain on the identified model, gap
-before/after).
+before/after). ``--jobs N`` runs N (task, seed) units at once, each in its own process (same
+results); ``--max_time_s`` stops each training after the iteration that passes that many seconds.
 """
 
 from __future__ import annotations
@@ -27,26 +29,55 @@ def main(argv: list[str] | None = None) -> int:
 
     import torch
 
-    from legged_tendon.rl.experiments import Budget, main_args, run_experiments, write_report
+    from legged_tendon.rl.experiments import (
+        Budget,
+        UnitFailed,
+        main_args,
+        run_experiments,
+        run_worker,
+        worker_from_args,
+        write_report,
+    )
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     main_args(ap)
     args = ap.parse_args(argv)
+
+    def progress(m: str) -> None:
+        print(m, file=sys.stderr, flush=True)
+
+    if args.only is not None:  # worker mode of --jobs: one unit, its result into <out>/parts/
+        try:
+            b, out, task, seed = worker_from_args(args)
+        except ValueError as exc:
+            ap.error(str(exc))
+        run_worker(b, out, task, seed, progress)
+        return 0
     device = args.device or ("cuda:0" if torch.cuda.is_available() else "cpu")
     if args.close_loop_iterations < 0 or args.close_loop_envs < 1:
         ap.error("--close_loop_iterations must be >= 0 and --close_loop_envs >= 1")
+    if args.jobs < 1:
+        ap.error(f"--jobs must be >= 1, got {args.jobs}")
+    if args.max_time_s is not None and not args.max_time_s > 0:
+        ap.error(f"--max_time_s must be > 0 seconds, got {args.max_time_s}")
     loop = {"close_loop": args.close_loop, "close_loop_iterations": args.close_loop_iterations,
-            "close_loop_envs": args.close_loop_envs}
+            "close_loop_envs": args.close_loop_envs, "max_time_s": args.max_time_s}
     if args.smoke:
         b = Budget(iterations=2, num_envs=4, seeds=(1,), eval_envs=2, eval_seconds=2.0, device=device,
                    **{**loop, "close_loop_envs": min(args.close_loop_envs, 2)})
     else:
         if min(args.iterations, args.num_envs, args.eval_envs) < 1 or not args.seeds or args.eval_seconds <= 0:
             ap.error("--iterations, --num_envs, --eval_envs must be >= 1, --seeds non-empty, --eval_seconds > 0")
+        if len(set(args.seeds)) != len(args.seeds):
+            ap.error(f"--seeds must be distinct, got {args.seeds}")
         b = Budget(args.iterations, args.num_envs, tuple(args.seeds), args.eval_envs, args.eval_seconds, device,
                    **loop)
     out = Path(args.out)
-    results = run_experiments(b, out, progress=lambda m: print(m, file=sys.stderr, flush=True))
+    try:
+        results = run_experiments(b, out, progress=progress, jobs=args.jobs)
+    except UnitFailed as exc:
+        print(exc, file=sys.stderr)
+        return 1
     hw = torch.cuda.get_device_name(0) if device.startswith("cuda") else f"{platform.processor() or 'CPU'} ({os.cpu_count()} cores)"
     report = write_report(results, Path(args.report) if args.report else out / "results.md",
                           "python legged_tendon/scripts/experiments.py " + " ".join(argv if argv is not None else sys.argv[1:]),
