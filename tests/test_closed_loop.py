@@ -24,7 +24,8 @@ import torch
 from legged_tendon.measurements import Log, make_meta, read_log
 from legged_tendon.rl import experiments
 from legged_tendon.rl.closed_loop import INVALID, LoopConfig, action_delay, close_loop, plant_log
-from legged_tendon.rl.experiments import PLANT, REPORT_METRICS, Budget, write_report
+from legged_tendon.rl.experiments import PLANT, REPORT_METRICS, Budget
+from legged_tendon.rl.results_report import write_report
 
 D = 10
 

@@ -11,19 +11,14 @@ import pytest
 from legged_tendon.rl.experiments import (
     TASKS,
     Budget,
-    UnitFailed,
     UnitResult,
     iterations_run,
     main_args,
     merge_units,
-    part_path,
-    read_part,
-    run_parallel,
-    training_table,
-    worker_argv,
     worker_from_args,
-    write_part,
 )
+from legged_tendon.rl.jobs import UnitFailed, part_path, read_part, run_parallel, worker_argv, write_part
+from legged_tendon.rl.results_report import training_table
 from legged_tendon.scripts.experiments import main
 
 SEEDS = (3, 7)

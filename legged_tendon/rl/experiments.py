@@ -3,39 +3,31 @@
 ``run_experiments(budget)`` trains biped_jump (coupling + error model + dynamic bound),
 biped_jump_static (static peak clip) and biped_jump_direct (direct joint torques) with the same
 budget and seeds, evaluates every policy on its training model and on the *plant* (the coupled
-tendon chain with hidden effects the policies never saw), and writes a Markdown report with tables
-(mean +- std over seeds) and figures in the style of the paper's Figures 5-14. With
-``Budget.close_loop`` every biped_jump policy also goes through ``rl.closed_loop``: identify the plant
-from its rollout with the workbench, retrain on the identified model, report the model-to-plant gap
-before and after.
+tendon chain with hidden effects the policies never saw), and writes results.json and figures in the
+style of the paper's Figures 5-14 (the Markdown report with tables, mean +- std over seeds, is
+``rl.results_report.write_report``). With ``Budget.close_loop`` every biped_jump policy also goes
+through ``rl.closed_loop``: identify the plant from its rollout with the workbench, retrain on the
+identified model, report the model-to-plant gap before and after.
 
 ``run_experiments(budget, out, jobs=N)`` with N > 1 runs the (task, seed) units as N concurrent
-worker processes (``python -m legged_tendon.scripts.experiments --only TASK SEED ...``); each writes
-its results entry and figure rollouts to ``out``/parts/ and the parent merges them into the same
-results dict the sequential path builds (both go through ``run_unit`` and ``merge_units``).
+worker processes (``rl.jobs.run_parallel``); both paths go through ``run_unit`` and ``merge_units``.
+
+Module dependencies (no import cycle): this module imports neither ``rl.jobs`` nor
+``rl.results_report`` at import time; ``run_experiments`` imports ``rl.jobs.run_parallel`` inside the
+function. ``rl.jobs`` and ``rl.results_report`` import this module (budget, units, constants).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
-import pickle
-import re
-import signal
-import subprocess
-import sys
-import threading
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from legged_tendon.rl.figures import compare_figure
-from legged_tendon.rl.metrics import METRIC_LABELS
 from legged_tendon.rl.play import eval_overrides, evaluate
 from legged_tendon.rl.runs import find_checkpoint, write_json_atomic
 from legged_tendon.rl.train import train
@@ -146,12 +138,20 @@ def run_unit(task: str, seed: int, b: Budget, out: Path, progress: Callable[[str
              "iterations": iterations_run(ckpt), "train_s": train_s}
     loop = None
     if b.close_loop and task == CLOSE_LOOP_TASK:
-        from legged_tendon.rl.closed_loop import close_loop
-
         progress(f"[experiments] close the loop: {task} seed {seed}")
         loop = close_loop(task, run_dir, ckpt, b.plant, b.loop_config(), out / "close_loop" / f"{task}_s{seed}",
                           seed=seed, original={"model": m_model, "plant": m_plant}, progress=progress)
     return UnitResult(task, seed, entry, loop, (ro_model, ro_plant) if seed == b.seeds[0] else None)
+
+
+def close_loop(task: str, run_dir: Path, ckpt: Path, plant: Mapping[str, Any], cfg: LoopConfig, out: Path, *,
+               seed: int = 1, original: Mapping[str, dict] | None = None,
+               progress: Callable[[str], None] = print) -> dict:
+    """``rl.closed_loop.close_loop``, imported on first call (it pulls in the workbench and SciPy: seconds per
+    worker); a name of this module so that ``run_unit``'s loop can be stood in for in tests."""
+    from legged_tendon.rl.closed_loop import close_loop as _close_loop
+
+    return _close_loop(task, run_dir, ckpt, plant, cfg, out, seed=seed, original=original, progress=progress)
 
 
 def units(b: Budget) -> list[tuple[str, int]]:
@@ -184,147 +184,10 @@ def merge_units(b: Budget, parts: Iterable[UnitResult]) -> tuple[dict, dict]:
     return results, rollouts
 
 
-def part_path(out: Path, task: str, seed: int, suffix: str = ".pkl") -> Path:
-    """<out>/parts/<task>_s<seed><suffix>: where a worker leaves its unit's result (and its output log)."""
-    return out / "parts" / f"{task}_s{seed}{suffix}"
-
-
-def write_part(path: Path, unit: UnitResult) -> Path:
-    """Pickle a unit's result through a temp file + rename (the parent never reads half a file)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        pickle.dump(unit, f)
-    os.replace(tmp, path)
-    return path
-
-
-def read_part(path: Path) -> UnitResult:
-    """A unit's result written by ``write_part``."""
-    with open(path, "rb") as f:
-        return pickle.load(f)
-
-
-def run_worker(b: Budget, out: Path, task: str, seed: int, progress: Callable[[str], None] = print) -> Path:
-    """Worker mode: run one unit and leave its result in <out>/parts/; returns the part's path."""
-    return write_part(part_path(out, task, seed), run_unit(task, seed, b, out, progress))
-
-
-def worker_argv(b: Budget, out: Path, task: str, seed: int) -> list[str]:
-    """Command-line arguments of ``legged_tendon.scripts.experiments`` that run one unit as a worker."""
-    return ["--only", task, str(seed), "--budget_json", b.to_json(), "--out", str(out)]  # workers share our cwd
-
-
-_ANSI = re.compile(r"\x1b\[[0-9;]*m")
-
-
-def _echoed(line: str, in_traceback: bool) -> str | None:
-    """A worker's output line as echoed by the parent (colour codes and padding removed), or None if not echoed:
-    lines starting with "[", rsl_rl's "Learning iteration" lines, and everything from a traceback on."""
-    s = _ANSI.sub("", line).rstrip()
-    if in_traceback:
-        return s
-    s = s.strip()
-    return s if s.startswith(("[", "Traceback")) or "Learning iteration" in s else None
-
-
-class UnitFailed(RuntimeError):
-    """A worker exited non-zero, or the run was interrupted by a signal."""
-
-
-def run_parallel(b: Budget, out: Path, jobs: int, progress: Callable[[str], None] = print,
-                 only: Sequence[tuple[str, int]] | None = None) -> list[UnitResult]:
-    """Run every unit (or the (task, seed) units in ``only``) as one of at most ``jobs`` concurrent workers;
-    returns their results in that order.
-
-    Each worker's full output goes to <out>/parts/<task>_s<seed>.log; lines starting with "[", rsl_rl's
-    "Learning iteration" lines and tracebacks are echoed with a "[task/seed]" prefix. If a worker fails, no
-    further unit starts, the running ones finish (their checkpoints and parts stay on disk), then
-    ``UnitFailed`` names the first failed unit. SIGTERM/SIGINT are forwarded to the running workers (their
-    training stops after the current iteration with a checkpoint), no further unit starts, and
-    ``UnitFailed`` is raised once they have exited."""
-    chosen = list(units(b) if only is None else only)
-    todo = list(chosen)
-    total = len(todo)
-    if not todo:
-        return []
-    progress(f"[experiments] {total} units on up to {jobs} worker processes")
-    for task, seed in todo:
-        part_path(out, task, seed).unlink(missing_ok=True)
-    part_path(out, *todo[0]).parent.mkdir(parents=True, exist_ok=True)
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    env.setdefault("OMP_NUM_THREADS", str(max(1, (os.cpu_count() or 1) // jobs)))
-    lock = threading.Lock()
-    running: dict[tuple[str, int], tuple[subprocess.Popen, threading.Thread]] = {}
-    failed: list[tuple[str, int, int]] = []  # (task, seed, exit code)
-    signalled: list[int] = []
-
-    def pump(key: str, proc: subprocess.Popen, log: Path) -> None:
-        tb = False
-        with open(log, "w") as f:
-            for line in proc.stdout:
-                f.write(line)
-                tb = tb or line.startswith("Traceback")
-                if (shown := _echoed(line, tb)) is not None:
-                    with lock:
-                        progress(f"[{key}] {shown}")
-
-    def forward(signum, _frame) -> None:
-        signalled.append(signum)
-        for proc, _ in list(running.values()):
-            if proc.poll() is None:
-                proc.send_signal(signum)
-
-    main = threading.current_thread() is threading.main_thread()
-    old = {s: signal.signal(s, forward) for s in (signal.SIGTERM, signal.SIGINT)} if main else {}
-    try:
-        while todo or running:
-            while todo and len(running) < jobs and not failed and not signalled:
-                task, seed = todo.pop(0)
-                key = f"{task}/{seed}"
-                proc = subprocess.Popen([sys.executable, "-m", "legged_tendon.scripts.experiments",
-                                         *worker_argv(b, out, task, seed)], stdout=subprocess.PIPE,
-                                        stderr=subprocess.STDOUT, text=True, bufsize=1, env=env)
-                th = threading.Thread(target=pump, args=(key, proc, part_path(out, task, seed, ".log")), daemon=True)
-                th.start()
-                running[(task, seed)] = (proc, th)
-            if (failed or signalled) and not running:
-                break
-            time.sleep(0.1)
-            for (task, seed), (proc, th) in list(running.items()):
-                if proc.poll() is not None:
-                    th.join()
-                    del running[(task, seed)]
-                    if proc.returncode != 0:
-                        failed.append((task, seed, proc.returncode))
-                    with lock:
-                        progress(f"[experiments] {task}/{seed} {'finished' if proc.returncode == 0 else 'FAILED'} "
-                                 f"({total - len(todo) - len(running)}/{total} units done or failed)")
-    finally:
-        for proc, _ in running.values():  # only left here if the loop itself raised: stop the workers too
-            proc.terminate()
-            proc.wait()
-        for s, h in old.items():
-            signal.signal(s, h)
-    if signalled:
-        raise UnitFailed(f"experiments interrupted by {signal.Signals(signalled[0]).name}; checkpoints of the "
-                         f"running units are under {out / 'logs'}")
-    if failed:
-        task, seed, rc = failed[0]
-        raise UnitFailed(f"experiments: unit {task}/{seed} failed (exit code {rc}); its output: "
-                         f"{part_path(out, task, seed, '.log')}")
-    return [read_part(part_path(out, task, seed)) for task, seed in chosen]
-
-
-def _mean_std(rows: list[dict], key: str) -> tuple[float, float]:
-    v = np.array([r[key] for r in rows], dtype=float)
-    return float(v.mean()), float(v.std())
-
-
 def run_experiments(b: Budget, out: Path, progress=print, jobs: int = 1) -> dict:
     """Train, evaluate on model and plant, write ``out``/results.json and figures; returns the results.
 
-    ``jobs`` > 1 runs that many units at once in worker processes (``run_parallel``); the results are the
+    ``jobs`` > 1 runs that many units at once in worker processes (``rl.jobs.run_parallel``); the results are the
     same dict as with ``jobs=1``. Needs all three TASKS (the figures compare them)."""
     if jobs < 1:
         raise ValueError(f"jobs must be >= 1, got {jobs}")
@@ -335,6 +198,8 @@ def run_experiments(b: Budget, out: Path, progress=print, jobs: int = 1) -> dict
     if jobs == 1:
         parts = [run_unit(task, seed, b, out, progress) for task, seed in units(b)]
     else:
+        from legged_tendon.rl.jobs import run_parallel
+
         parts = run_parallel(b, out, jobs, progress)
     results, rollouts = merge_units(b, parts)
     results["wall_clock_s"] = time.time() - t0
@@ -352,93 +217,8 @@ def run_experiments(b: Budget, out: Path, progress=print, jobs: int = 1) -> dict
     return results
 
 
-def summary(results: dict) -> dict[str, dict[str, dict[str, tuple[float, float]]]]:
-    """task -> {"model"|"plant"|"drop"} -> metric -> (mean, std over seeds)."""
-    out: dict = {}
-    for task in TASKS:
-        rows = [r for r in results["runs"].values() if r["task"] == task]
-        if not rows:
-            continue
-        out[task] = {}
-        for where in ("model", "plant"):
-            out[task][where] = {k: _mean_std([r[where] for r in rows], k) for k in REPORT_METRICS}
-        drops = [{k: r["plant"][k] - r["model"][k] for k in REPORT_METRICS} for r in rows]
-        out[task]["drop"] = {k: _mean_std(drops, k) for k in REPORT_METRICS}
-    return out
-
-
-def claims(s: dict) -> list[str]:
-    """Plain statements of where the paper's two claims hold in these numbers and where they do not."""
-    lines = []
-    ours, static, direct = s.get("biped_jump"), s.get("biped_jump_static"), s.get("biped_jump_direct")
-    if ours and static:
-        o, st = ours["model"], static["model"]
-        lines.append(f"Claim 2 (dynamic bound protects the actuators better than a static limit): over-bound share "
-                     f"{o['over_bound_share'][0]:.3f} (ours) vs {st['over_bound_share'][0]:.3f} (static) — "
-                     f"{'holds' if o['over_bound_share'][0] < st['over_bound_share'][0] else 'does NOT hold'}; "
-                     f"peak joint power {o['peak_joint_power'][0]:.0f} W vs {st['peak_joint_power'][0]:.0f} W — "
-                     f"{'lower' if o['peak_joint_power'][0] < st['peak_joint_power'][0] else 'NOT lower'}; "
-                     f"apex gain {o['apex_gain'][0]:.3f} m vs {st['apex_gain'][0]:.3f} m — "
-                     f"{'as high or higher' if o['apex_gain'][0] >= st['apex_gain'][0] else 'lower'}.")
-    if ours and direct:
-        o, d = ours["plant"], direct["plant"]
-        lines.append(f"Claim 1 (coupling + error modelling gives smoother, more coordinated, higher jumps), judged on "
-                     f"the coupled plant: apex gain {o['apex_gain'][0]:.3f} m (ours) vs {d['apex_gain'][0]:.3f} m "
-                     f"(direct) — {'higher' if o['apex_gain'][0] > d['apex_gain'][0] else 'NOT higher'}; "
-                     f"joint-velocity jitter {o['dof_vel_jitter'][0]:.3f} vs {d['dof_vel_jitter'][0]:.3f} rad/s — "
-                     f"{'smoother' if o['dof_vel_jitter'][0] < d['dof_vel_jitter'][0] else 'NOT smoother'}; "
-                     f"landing success {o['landing_success'][0]:.2f} vs {d['landing_success'][0]:.2f}.")
-    return lines
-
-
-def training_table(results: dict) -> list[str]:
-    """Markdown lines: PPO iterations actually run and training wall clock (s) of every run ("-" if unknown)."""
-    lines = ["## Training per run", "",
-             ("PPO iterations that ran (a time budget can stop a training early) and each training's wall clock "
-              "(environment build + learning loop; runs started with --jobs share the machine)."),
-             "", "| task | seed | iterations | wall-clock s |", "| --- | --- | --- | --- |"]
-    for r in results["runs"].values():
-        it, ts = r.get("iterations"), r.get("train_s")
-        lines.append(f"| {r['task']} | {r['seed']} | {'-' if it is None else it} | "
-                     f"{'-' if ts is None else f'{ts:.1f}'} |")
-    return lines + [""]
-
-
-def write_report(results: dict, path: Path, command: str, hardware: str) -> Path:
-    """docs/results.md-style Markdown: budget, tables (model, plant, drop), claims, figures."""
-    from legged_tendon.rl.closed_loop import report_section
-
-    s = summary(results)
-    b = results["budget"]
-    lines = ["# Paper experiments in simulation", "",
-             f"Command: `{command}`  ", f"Hardware: {hardware}  ",
-             f"Budget per policy: {b['iterations']} PPO iterations x {b['num_envs']} envs x 24 steps, seeds "
-             f"{b['seeds']}; evaluation {b['eval_envs']} envs x {b['eval_seconds']} s, no noise, no pushes, "
-             f"nominal model." + (f" Training time-boxed at {b['max_time_s']:g} s per run (wall clock of the "
-                                  "learning loop)." if b.get("max_time_s") else "")
-             + f" Wall-clock {results['wall_clock_s'] / 60:.1f} min.", "",
-             "Plant (hidden effects, same for every policy; the direct policy's joint commands go through the "
-             "coupled chain as its deployment would): " + ", ".join(f"`{k}={v}`" for k, v in b["plant"].items()), ""]
-    lines += training_table(results)
-    for where, title in (("model", "On the training model"), ("plant", "On the plant"),
-                         ("drop", "Drop from model to plant (plant - model)")):
-        lines += [f"## {title}", "", "| metric | unit | " + " | ".join(s) + " |",
-                  "| --- | --- | " + " | ".join("---" for _ in s) + " |"]
-        for k in REPORT_METRICS:
-            label, unit = METRIC_LABELS[k]
-            cells = [f"{s[t][where][k][0]:.4g} +- {s[t][where][k][1]:.2g}" for t in s]
-            lines.append(f"| {label} | {unit} | " + " | ".join(cells) + " |")
-        lines.append("")
-    lines += ["## Where the paper's claims hold in simulation", ""] + [f"- {c}" for c in claims(s)] + [""]
-    lines += report_section(results.get("close_loop", {}), REPORT_METRICS, METRIC_LABELS)
-    lines += ["## Figures (env 0, first 4 s; blue solid = ours, orange dashed = baseline)", ""]
-    for name, rel in results.get("figures", {}).items():
-        lines.append(f"![{name}]({rel})")
-    path.write_text("\n".join(lines) + "\n")
-    return path
-
-
 def main_args(ap: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``legged_tendon.scripts.experiments`` (and of its worker mode) to ``ap``."""
     ap.add_argument("--iterations", type=int, default=300)
     ap.add_argument("--num_envs", type=int, default=4096)
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
@@ -464,7 +244,7 @@ def main_args(ap: argparse.ArgumentParser) -> None:
 
 
 def worker_from_args(args: argparse.Namespace) -> tuple[Budget, Path, str, int]:
-    """(budget, out, task, seed) of a worker's arguments (``worker_argv``); ValueError names a bad one."""
+    """(budget, out, task, seed) of a worker's arguments (``rl.jobs.worker_argv``); ValueError names a bad one."""
     task, seed_text = args.only
     if task not in TASKS:
         raise ValueError(f"--only: unknown task {task!r} (expected one of {', '.join(TASKS)})")
@@ -481,4 +261,5 @@ def worker_from_args(args: argparse.Namespace) -> tuple[Budget, Path, str, int]:
 
 
 def load_results(path: Path) -> dict:
+    """The results dict that ``run_experiments`` wrote to ``path`` (results.json)."""
     return json.loads(Path(path).read_text())

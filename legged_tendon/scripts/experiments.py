@@ -29,15 +29,9 @@ def main(argv: list[str] | None = None) -> int:
 
     import torch
 
-    from legged_tendon.rl.experiments import (
-        Budget,
-        UnitFailed,
-        main_args,
-        run_experiments,
-        run_worker,
-        worker_from_args,
-        write_report,
-    )
+    from legged_tendon.rl.experiments import Budget, main_args, run_experiments, worker_from_args
+    from legged_tendon.rl.jobs import UnitFailed, run_worker
+    from legged_tendon.rl.results_report import write_report
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     main_args(ap)
