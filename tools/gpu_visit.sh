@@ -59,9 +59,11 @@ case "$phase" in
     run=$(newest_run)
     timeout ${PLAY_S:-120} python legged_tendon/scripts/play.py --task biped_jump --load_run "$run" --num_envs 64 \
       --seconds 10 --no_usd --nominal --export_dir "$ROOT/exported" > "$OUT/play_stdout.txt" 2>&1; echo "play rc=$?"
-    timeout 120 python legged_tendon/scripts/play.py --task biped_jump --load_run "$run" --num_envs 64 \
-      --seconds 10 --no_usd --export_dir "$ROOT/exported_dr" > "$OUT/play_dr_stdout.txt" 2>&1; echo "play (DR) rc=$?"
-    tar czf "$OUT/play.tgz" -C "$ROOT" exported exported_dr
+    if [ "${PLAY_DR:-0}" = 1 ]; then
+      timeout 120 python legged_tendon/scripts/play.py --task biped_jump --load_run "$run" --num_envs 64 \
+        --seconds 10 --no_usd --export_dir "$ROOT/exported_dr" > "$OUT/play_dr_stdout.txt" 2>&1; echo "play (DR) rc=$?"
+    fi
+    tar czf "$OUT/play.tgz" -C "$ROOT" $(cd "$ROOT" && ls -d exported*)
     grep -A14 "^metric" "$OUT/play_stdout.txt" ;;
   start_exp)
     secs=${1:?seconds}; shift
