@@ -12,11 +12,11 @@ export PYTHONUNBUFFERED=1
 phase=${1:?phase}; shift || true
 t0=$(date +%s)
 el() { echo $(( $(date +%s) - t0 )); }
-newest_run() { ls -td "$ROOT"/logs/biped_jump/*_gpu* 2>/dev/null | head -1; }
+newest_run() { ls -td "$ROOT"/biped_jump/*_gpu* 2>/dev/null | head -1; }
 pack() {
   local run; run=$(newest_run)
   if [ -n "$run" ]; then
-    local tmp; tmp=$(mktemp -d); cp -r "$ROOT"/logs/biped_jump "$tmp/"
+    local tmp; tmp=$(mktemp -d); cp -r "$ROOT"/biped_jump "$tmp/"
     for d in "$tmp"/biped_jump/*/; do ls -v "$d"model_*.pt 2>/dev/null | head -n -1 | xargs -r rm; done
     tar czf "$OUT/runs.tgz" -C "$tmp" biped_jump; rm -rf "$tmp"
   fi
@@ -57,10 +57,10 @@ case "$phase" in
     pack ;;
   play)
     run=$(newest_run)
-    timeout ${PLAY_S:-120} python legged_tendon/scripts/play.py --task biped_jump --load_run "$run" --num_envs 64 \
+    timeout ${PLAY_S:-120} python legged_tendon/scripts/play.py --task biped_jump --load_run "$(basename "$run")" --log_root "$ROOT" --num_envs 64 \
       --seconds 10 --no_usd --nominal --export_dir "$ROOT/exported" > "$OUT/play_stdout.txt" 2>&1; echo "play rc=$?"
     if [ "${PLAY_DR:-0}" = 1 ]; then
-      timeout 120 python legged_tendon/scripts/play.py --task biped_jump --load_run "$run" --num_envs 64 \
+      timeout 120 python legged_tendon/scripts/play.py --task biped_jump --load_run "$(basename "$run")" --log_root "$ROOT" --num_envs 64 \
         --seconds 10 --no_usd --export_dir "$ROOT/exported_dr" > "$OUT/play_dr_stdout.txt" 2>&1; echo "play (DR) rc=$?"
     fi
     tar czf "$OUT/play.tgz" -C "$ROOT" $(cd "$ROOT" && ls -d exported*)
