@@ -155,8 +155,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--skip", default="", help="comma-separated methods to skip (numpy_ref, sysid_replay, "
                     "warp_chain, newton)")
     args = ap.parse_args(argv)
-    if args.samples < 60 or args.candidates < 1 or args.k < 1 or args.repeats < 1:
-        ap.error("--samples must be >= 60, --candidates, --k and --repeats >= 1")
+    if args.samples < 150 or args.candidates < 1 or args.k < 1 or args.repeats < 1:
+        ap.error("--samples must be >= 150 (3 s at 50 Hz: the fit needs a training and a held-out split); "
+                 "--candidates, --k and --repeats >= 1")
     skip = {s.strip() for s in args.skip.split(",") if s.strip()}
     wp.config.log_level = wp.LOG_WARNING
     wp.init()

@@ -1,0 +1,53 @@
+"""The three benchmark scripts run on the CPU at tiny sizes and print their tables (CI smoke; the
+numbers themselves are not asserted beyond being finite and positive: timings belong in benchmarks)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from legged_tendon.scripts import benchmark_env, benchmark_kernels, benchmark_replay
+
+pytestmark = [pytest.mark.filterwarnings("ignore:`torch.jit.*:DeprecationWarning")]
+
+
+def test_benchmark_env_cpu_table_and_json(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert benchmark_env.main(["--device", "cpu", "--envs", "4", "--steps", "2", "--ppo_iters", "1",
+                               "--json", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert "raw phys/s" in captured.out and "PPO samp/s" in captured.out
+    assert "fell" not in captured.err  # the raw-physics baseline must stand under its own PD
+    (row,) = json.loads(out.read_text())
+    assert row["envs"] == 4 and row["device"] == "cpu"
+    for k in ("raw_s", "step_zero_s", "step_rand_s", "chain_s", "physics_s", "obs_rew_s", "reset_s", "ppo_samples_s"):
+        assert math.isfinite(row[k]) and row[k] > 0, k
+    assert math.isnan(row["host_syncs_per_step"]) and math.isnan(row["gpu_mem_per_env_kb"])  # CUDA-only columns
+
+
+def test_benchmark_env_rejects_bad_sizes(capsys):
+    with pytest.raises(SystemExit) as exc:
+        benchmark_env.main(["--device", "cpu", "--envs", "0"])
+    assert exc.value.code == 2 and "--envs" in capsys.readouterr().err
+
+
+def test_benchmark_kernels_cpu(capsys):
+    assert benchmark_kernels.main(["--device", "cpu", "--envs", "8", "--repeats", "1", "--min-block", "0.005"]) == 0
+    text = capsys.readouterr().out
+    for name in ("clip_and_penalty", "bound_metrics", "ActuatorChain.step"):
+        assert name in text, name
+
+
+def test_benchmark_replay_cpu(capsys):
+    assert benchmark_replay.main(["--device", "cpu", "--samples", "150", "--candidates", "2", "--repeats", "1"]) == 0
+    text = capsys.readouterr().out
+    for method in ("numpy_ref", "sysid_replay", "warp_chain (eager)", "newton (k=20)"):
+        assert method in text, method
+
+
+def test_benchmark_replay_rejects_short_logs(capsys):
+    with pytest.raises(SystemExit) as exc:
+        benchmark_replay.main(["--device", "cpu", "--samples", "60"])
+    assert exc.value.code == 2 and "--samples" in capsys.readouterr().err
