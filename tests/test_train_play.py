@@ -104,9 +104,10 @@ def test_checkpoints_load(run_dir):
 # ---------------------------------------------------------------------------------------- play
 def test_play_exports(played):
     export, _ = played
-    for name in ("policy.pt", "policy.onnx", "rollout_env0.npz", "metrics.json", "rollout.usda"):
+    for name in ("policy.pt", "policy.onnx", "rollout_env0.npz", "metrics.json", "rollout.usda", "rollout.png"):
         assert (export / name).is_file(), name
     assert not list(export.rglob("*.tmp"))
+    assert (export / "rollout.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_play_rollout_log(played, run_dir):

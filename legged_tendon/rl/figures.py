@@ -25,17 +25,28 @@ def _series(ro: Rollout, env: int = 0, seconds: float = 4.0) -> dict[str, np.nda
             "foot": c["x_foot_z"][:n, env]}
 
 
+STYLES = (dict(color="tab:blue", ls="-"), dict(color="tab:orange", ls="--"), dict(color="tab:green", ls=":"))
+
+
 def compare_figure(ours: Rollout, base: Rollout, label_ours: str, label_base: str, path: Path,
                    title: str, seconds: float = 4.0) -> Path:
     """Write a 3x4 panel PNG comparing two rollouts (blue solid = ours, orange dashed = baseline)."""
+    return rollouts_figure([(ours, label_ours), (base, label_base)], path, title, seconds)
+
+
+def rollouts_figure(items: list[tuple[Rollout, str]], path: Path, title: str, seconds: float = 4.0) -> Path:
+    """Write a 3x4 panel PNG of up to three labelled rollouts (env 0, first ``seconds`` s): joint position
+    (rad), velocity (rad/s) and torque (N*m, with the +-safe bound) of hip pitch, knee and ankle; roll,
+    pitch (rad); base and highest-foot height (m)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    a, b = _series(ours, seconds=seconds), _series(base, seconds=seconds)
+    if not 1 <= len(items) <= len(STYLES):
+        raise ValueError(f"rollouts_figure: 1 to {len(STYLES)} rollouts, got {len(items)}")
+    styles = [(_series(ro, seconds=seconds), lab, st) for (ro, lab), st in zip(items, STYLES)]
     fig, ax = plt.subplots(3, 4, figsize=(16, 9), sharex=True)
-    styles = ((a, label_ours, dict(color="tab:blue", ls="-")), (b, label_base, dict(color="tab:orange", ls="--")))
     for col, (name, j) in enumerate(JOINTS.items()):
         for s, lab, st in styles:
             ax[0, col].plot(s["t"], s["q"][:, j], label=lab, **st)
