@@ -71,7 +71,7 @@ def standing_height(p: RobotParams) -> float:
 
 
 def _leg_xml(p: RobotParams, side: str, ind: str) -> list[str]:
-    lg, jt = p.leg, p.joints
+    lg = p.leg
     y = lg["hip_offset_y"] * (1 if side == "left" else -1)
     out: list[str] = []
     depth = [ind]

@@ -9,8 +9,23 @@ import argparse
 import sys
 from pathlib import Path
 
-DEFAULT_TAGS = ("Train/mean_reward", "Train/mean_episode_length", "Episode/rew_height_tracking",
-                "Episode/rew_jump_height", "Episode/rew_feet_swing", "Perf/total_fps")
+DEFAULT_TAGS = ("Training/mean_reward", "Training/mean_episode_length", "Episode/rew_height_tracking",
+                "Episode/rew_jump_height", "Episode/rew_feet_swing", "Performance/steps_per_second")
+
+# rsl-rl-lib renamed its tensorboard tags in 6.0; runs written by 5.x use the old names.
+TAG_ALIASES: dict[str, tuple[str, ...]] = {
+    "Training/mean_reward": ("Train/mean_reward",),
+    "Training/mean_episode_length": ("Train/mean_episode_length",),
+    "Performance/steps_per_second": ("Perf/total_fps",),
+}
+
+
+def resolve_tag(tag: str, logged: dict) -> str | None:
+    """The name under which ``tag`` was logged (itself or an older rsl-rl-lib alias), or None."""
+    for name in (tag, *TAG_ALIASES.get(tag, ())):
+        if name in logged:
+            return name
+    return None
 
 
 def read_scalars(run_dir: Path) -> dict[str, tuple[list[int], list[float]]]:
@@ -39,12 +54,14 @@ def plot_curves(run_dir: Path, out: Path, tags: tuple[str, ...] = DEFAULT_TAGS, 
     import matplotlib.pyplot as plt
 
     data = read_scalars(run_dir)
-    tags = tuple(t for t in tags if t in data)
-    if not tags:
-        raise ValueError(f"{run_dir}: none of the tags {DEFAULT_TAGS} were logged")
+    found = [(t, resolve_tag(t, data)) for t in tags]
+    found = [(t, name) for t, name in found if name is not None]
+    if not found:
+        raise ValueError(f"{run_dir}: none of the tags {', '.join(tags)} were logged")
+    tags = tuple(t for t, _ in found)
     fig, axes = plt.subplots(1, len(tags), figsize=(4 * len(tags), 3.2))
-    for ax, tag in zip(axes if len(tags) > 1 else [axes], tags):
-        x, y = data[tag]
+    for ax, (tag, name) in zip(axes if len(tags) > 1 else [axes], found):
+        x, y = data[name]
         ax.plot(x, y, lw=1.2)
         ax.set_title(tag, fontsize=9)
         ax.set_xlabel("PPO iteration")

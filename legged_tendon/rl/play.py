@@ -6,8 +6,6 @@ import argparse
 import json
 from pathlib import Path
 
-import torch
-
 from legged_tendon.envs.base.config import resolve
 from legged_tendon.envs.registry import get_task
 from legged_tendon.measurements import write_log

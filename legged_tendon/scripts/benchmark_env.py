@@ -113,7 +113,7 @@ def bench_size(task: str, n: int, device: str, steps: int, ppo_iters: int) -> di
     import torch
     import warp as wp
 
-    from legged_tendon.envs.registry import get_task, make_env
+    from legged_tendon.envs.registry import make_env
 
     mem0 = torch.cuda.memory_allocated() if device.startswith("cuda") else 0
     wp_mem0 = wp.get_mempool_used_mem_current(device) if device.startswith("cuda") else 0
@@ -153,7 +153,6 @@ def bench_size(task: str, n: int, device: str, steps: int, ppo_iters: int) -> di
     else:
         r["gpu_mem_per_env_kb"] = float("nan")
     r["ppo_samples_s"] = _ppo_rate(env, task, device, ppo_iters)
-    del env
     return r
 
 

@@ -79,7 +79,6 @@ def _uniform(env, name: str, lo: float, hi: float) -> torch.Tensor:
 def resample_on_reset(env, mask: torch.Tensor) -> None:
     """Draw new actuator parameters for the envs in ``mask`` (bool, N); device-only."""
     dr = env.cfg.domain_rand
-    n, d = env.num_envs, env.num_dof
     m = mask[:, None]
     if dr.randomize_motor_strength:
         s = _uniform(env, "dr_strength", *dr.motor_strength_range)

@@ -1,0 +1,40 @@
+"""Training-curve PNGs from tensorboard events, for rsl-rl-lib 5.x and 6.x tag names."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from legged_tendon.rl import curves
+
+
+def _write_events(run_dir: Path, tags: dict[str, list[float]]) -> None:
+    from torch.utils.tensorboard import SummaryWriter
+
+    w = SummaryWriter(log_dir=str(run_dir))
+    for tag, values in tags.items():
+        for it, v in enumerate(values):
+            w.add_scalar(tag, v, it)
+    w.close()
+
+
+@pytest.mark.parametrize("reward_tag,fps_tag", [("Training/mean_reward", "Performance/steps_per_second"),
+                                               ("Train/mean_reward", "Perf/total_fps")])
+def test_both_rsl_rl_tag_namings_are_read(tmp_path: Path, reward_tag: str, fps_tag: str) -> None:
+    _write_events(tmp_path, {reward_tag: [-5.0, 1.0, 7.5], fps_tag: [100.0, 120.0, 130.0]})
+    data = curves.read_scalars(tmp_path)
+    assert curves.resolve_tag("Training/mean_reward", data) == reward_tag
+    assert curves.resolve_tag("Performance/steps_per_second", data) == fps_tag
+    assert curves.resolve_tag("Episode/rew_jump_height", data) is None
+    assert data[reward_tag] == ([0, 1, 2], [-5.0, 1.0, 7.5])
+    out = curves.plot_curves(tmp_path, tmp_path / "c.png")
+    assert out.stat().st_size > 1000 and out.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_no_events_and_no_known_tags_fail_clearly(tmp_path: Path, capsys) -> None:
+    assert curves.main([str(tmp_path)]) == 2
+    assert "no tensorboard event files" in capsys.readouterr().err
+    _write_events(tmp_path, {"Other/thing": [1.0]})
+    with pytest.raises(ValueError, match="none of the tags"):
+        curves.plot_curves(tmp_path, tmp_path / "c.png")
