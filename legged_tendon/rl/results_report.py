@@ -39,27 +39,49 @@ def summary(results: dict) -> dict[str, dict[str, dict[str, tuple[float, float]]
     return out
 
 
-def claims(s: dict) -> list[str]:
-    """Plain statements of where the paper's two claims hold in these numbers and where they do not."""
+def compare(a: tuple[float, float], b: tuple[float, float], n_seeds: int, lower_is_better: bool) -> str:
+    """Verdict of policy A's (mean, std) against B's on one metric: "better" / "worse" / "equal", then
+    whether the gap is larger than the seed spread (|mean_a - mean_b| > std_a + std_b) — with one seed
+    there is no spread to judge by and the text says so."""
+    d = a[0] - b[0]
+    word = "equal" if d == 0 else ("better" if (d < 0) == lower_is_better else "worse")
+    if n_seeds < 2:
+        return f"{word} (1 seed: no seed spread to judge the gap by)"
+    beyond = abs(d) > a[1] + b[1]
+    return f"{word} ({'gap larger than' if beyond else 'gap within'} the seed spread)"
+
+
+def _line(name: str, unit: str, fmt: str, a: tuple[float, float], b: tuple[float, float], labels: tuple[str, str],
+          n: int, lower_is_better: bool) -> str:
+    return (f"{name} {a[0]:{fmt}} +- {a[1]:{fmt}} {unit} ({labels[0]}) vs {b[0]:{fmt}} +- {b[1]:{fmt}} {unit} "
+            f"({labels[1]}): {labels[0]} {compare(a, b, n, lower_is_better)}")
+
+
+def claims(s: dict, n_seeds: int = 1) -> list[str]:
+    """Plain statements of where the paper's two claims hold in these numbers and where they do not, each
+    metric with mean +- std over ``n_seeds`` seeds and whether the gap exceeds the seed spread."""
     lines = []
     ours, static, direct = s.get("biped_jump"), s.get("biped_jump_static"), s.get("biped_jump_direct")
     if ours and static:
-        o, st = ours["model"], static["model"]
-        lines.append(f"Claim 2 (dynamic bound protects the actuators better than a static limit): over-bound share "
-                     f"{o['over_bound_share'][0]:.3f} (ours) vs {st['over_bound_share'][0]:.3f} (static) — "
-                     f"{'holds' if o['over_bound_share'][0] < st['over_bound_share'][0] else 'does NOT hold'}; "
-                     f"peak joint power {o['peak_joint_power'][0]:.0f} W vs {st['peak_joint_power'][0]:.0f} W — "
-                     f"{'lower' if o['peak_joint_power'][0] < st['peak_joint_power'][0] else 'NOT lower'}; "
-                     f"apex gain {o['apex_gain'][0]:.3f} m vs {st['apex_gain'][0]:.3f} m — "
-                     f"{'as high or higher' if o['apex_gain'][0] >= st['apex_gain'][0] else 'lower'}.")
+        o, st, lab = ours["model"], static["model"], ("ours", "static")
+        lines.append("Claim 2 (the dynamic bound protects the actuators better than a static limit while jumping as "
+                     "high or higher), on the training model: "
+                     + "; ".join([_line("over-bound share", "", ".3f", o["over_bound_share"], st["over_bound_share"],
+                                        lab, n_seeds, True),
+                                  _line("peak joint power", "W", ".0f", o["peak_joint_power"], st["peak_joint_power"],
+                                        lab, n_seeds, True),
+                                  _line("apex gain", "m", ".3f", o["apex_gain"], st["apex_gain"], lab, n_seeds,
+                                        False)]) + ".")
     if ours and direct:
-        o, d = ours["plant"], direct["plant"]
-        lines.append(f"Claim 1 (coupling + error modelling gives smoother, more coordinated, higher jumps), judged on "
-                     f"the coupled plant: apex gain {o['apex_gain'][0]:.3f} m (ours) vs {d['apex_gain'][0]:.3f} m "
-                     f"(direct) — {'higher' if o['apex_gain'][0] > d['apex_gain'][0] else 'NOT higher'}; "
-                     f"joint-velocity jitter {o['dof_vel_jitter'][0]:.3f} vs {d['dof_vel_jitter'][0]:.3f} rad/s — "
-                     f"{'smoother' if o['dof_vel_jitter'][0] < d['dof_vel_jitter'][0] else 'NOT smoother'}; "
-                     f"landing success {o['landing_success'][0]:.2f} vs {d['landing_success'][0]:.2f}.")
+        o, d, lab = ours["plant"], direct["plant"], ("ours", "direct")
+        lines.append("Claim 1 (coupling + error modelling gives smoother, more coordinated, higher jumps), on the "
+                     "coupled plant: "
+                     + "; ".join([_line("apex gain", "m", ".3f", o["apex_gain"], d["apex_gain"], lab, n_seeds, False),
+                                  _line("joint-velocity jitter", "rad/s", ".3f", o["dof_vel_jitter"],
+                                        d["dof_vel_jitter"], lab, n_seeds, True),
+                                  _line("roll RMS", "rad", ".3f", o["roll_rms"], d["roll_rms"], lab, n_seeds, True),
+                                  _line("landing success", "", ".2f", o["landing_success"], d["landing_success"], lab,
+                                        n_seeds, False)]) + ".")
     return lines
 
 
@@ -76,8 +98,12 @@ def training_table(results: dict) -> list[str]:
     return lines + [""]
 
 
-def write_report(results: dict, path: Path, command: str, hardware: str) -> Path:
-    """docs/results.md-style Markdown: budget, tables (model, plant, drop), claims, figures."""
+def write_report(results: dict, path: Path, command: str, hardware: str, fig_root: Path | None = None) -> Path:
+    """docs/results.md-style Markdown: budget, tables (model, plant, drop), claims, figures. The figure paths
+    in ``results["figures"]`` are relative to ``fig_root`` (the experiments folder; default: the report's
+    folder) and are written relative to the report's folder."""
+    import os
+
     from legged_tendon.rl.closed_loop import report_section
 
     s = summary(results)
@@ -101,10 +127,42 @@ def write_report(results: dict, path: Path, command: str, hardware: str) -> Path
             cells = [f"{s[t][where][k][0]:.4g} +- {s[t][where][k][1]:.2g}" for t in s]
             lines.append(f"| {label} | {unit} | " + " | ".join(cells) + " |")
         lines.append("")
-    lines += ["## Where the paper's claims hold in simulation", ""] + [f"- {c}" for c in claims(s)] + [""]
+    lines += (["## Where the paper's claims hold in simulation", ""]
+              + [f"- {c}" for c in claims(s, len(b["seeds"]))] + [""])
     lines += report_section(results.get("close_loop", {}), REPORT_METRICS, METRIC_LABELS)
     lines += ["## Figures (env 0, first 4 s; blue solid = ours, orange dashed = baseline)", ""]
+    root = Path(fig_root) if fig_root is not None else Path(path).parent
     for name, rel in results.get("figures", {}).items():
-        lines.append(f"![{name}]({rel})")
+        lines.append(f"![{name}]({Path(os.path.relpath(root / rel, Path(path).parent)).as_posix()})")
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Re-render the Markdown report from an experiments folder's results.json (e.g. after editing it)."""
+    import argparse
+    import json
+    import sys
+
+    ap = argparse.ArgumentParser(description=main.__doc__)
+    ap.add_argument("results_json", help="<out>/results.json written by legged_tendon/scripts/experiments.py")
+    ap.add_argument("--report", default=None, help="Markdown path (default: results.md beside results.json)")
+    ap.add_argument("--command", default="(not recorded)", help="the experiments command to print in the report")
+    ap.add_argument("--hardware", default="(not recorded)", help="the machine to print in the report")
+    a = ap.parse_args(argv)
+    src = Path(a.results_json)
+    try:
+        results = json.loads(src.read_text())
+        for key in ("runs", "budget", "wall_clock_s"):
+            if key not in results:
+                raise ValueError(f"no {key!r} entry")
+    except (OSError, ValueError) as exc:
+        print(f"results_report: error: {src}: {exc}", file=sys.stderr)
+        return 2
+    print(write_report(results, Path(a.report) if a.report else src.with_name("results.md"), a.command, a.hardware,
+                       fig_root=src.parent))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

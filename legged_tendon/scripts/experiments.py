@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     hw = torch.cuda.get_device_name(0) if device.startswith("cuda") else f"{platform.processor() or 'CPU'} ({os.cpu_count()} cores)"
     report = write_report(results, Path(args.report) if args.report else out / "results.md",
                           "python legged_tendon/scripts/experiments.py " + " ".join(argv if argv is not None else sys.argv[1:]),
-                          hw)
+                          hw, fig_root=out)
     print(report.read_text())
     return 0
 
