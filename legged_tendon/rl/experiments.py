@@ -219,12 +219,12 @@ def run_experiments(b: Budget, out: Path, progress=print, jobs: int = 1) -> dict
 
 def main_args(ap: argparse.ArgumentParser) -> None:
     """Add the arguments of ``legged_tendon.scripts.experiments`` (and of its worker mode) to ``ap``."""
-    ap.add_argument("--iterations", type=int, default=300)
-    ap.add_argument("--num_envs", type=int, default=4096)
-    ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
-    ap.add_argument("--eval_envs", type=int, default=64)
-    ap.add_argument("--eval_seconds", type=float, default=10.0)
-    ap.add_argument("--device", default=None)
+    ap.add_argument("--iterations", type=int, default=300, help="PPO iterations per training (default 300)")
+    ap.add_argument("--num_envs", type=int, default=4096, help="parallel envs per training (default 4096)")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3], help="training seeds, e.g. --seeds 1 2 3")
+    ap.add_argument("--eval_envs", type=int, default=64, help="envs of each evaluation rollout")
+    ap.add_argument("--eval_seconds", type=float, default=10.0, help="length of each evaluation rollout, s")
+    ap.add_argument("--device", default=None, help="cuda:0 / cpu (default: CUDA if present)")
     ap.add_argument("--out", default="logs/experiments", help="folder for runs, results.json and figures")
     ap.add_argument("--report", default=None, help="Markdown report path (default: <out>/results.md)")
     ap.add_argument("--smoke", action="store_true", help="tiny CPU budget (CI)")
