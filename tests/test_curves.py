@@ -38,3 +38,14 @@ def test_no_events_and_no_known_tags_fail_clearly(tmp_path: Path, capsys) -> Non
     _write_events(tmp_path, {"Other/thing": [1.0]})
     with pytest.raises(ValueError, match="none of the tags"):
         curves.plot_curves(tmp_path, tmp_path / "c.png")
+
+
+def test_several_runs_overlaid_and_a_missing_one_named(tmp_path: Path, capsys) -> None:
+    a, b = tmp_path / "run_a", tmp_path / "run_b"
+    _write_events(a, {"Training/mean_reward": [1.0, 2.0]})
+    _write_events(b, {"Train/mean_reward": [0.5, 3.0], "Episode/rew_jump_height": [0.1, 0.2]})
+    out = tmp_path / "both.png"
+    assert curves.main([str(a), str(b), "--out", str(out)]) == 0
+    assert out.read_bytes()[:4] == b"\x89PNG"
+    assert curves.main([str(a), str(tmp_path / "nope"), "--out", str(out)]) == 2
+    assert "nope: no tensorboard event files" in capsys.readouterr().err

@@ -1,6 +1,7 @@
-"""Training curves from a run's tensorboard events -> PNG (reward, episode length, chosen terms).
+"""Training curves from runs' tensorboard events -> PNG (reward, episode length, chosen terms); several
+runs (seeds, tasks) are overlaid in the same panels, labelled by run folder name.
 
-    python -m legged_tendon.rl.curves logs/biped_jump/<run> [--out curve.png]
+    python -m legged_tendon.rl.curves logs/biped_jump/<run> [<run> ...] [--out curve.png]
 """
 
 from __future__ import annotations
@@ -47,26 +48,33 @@ def read_scalars(run_dir: Path) -> dict[str, tuple[list[int], list[float]]]:
     return out
 
 
-def plot_curves(run_dir: Path, out: Path, tags: tuple[str, ...] = DEFAULT_TAGS, title: str = "") -> Path:
+def plot_curves(run_dirs: Path | list[Path], out: Path, tags: tuple[str, ...] = DEFAULT_TAGS,
+                title: str = "") -> Path:
+    """One panel per tag found in any run (x: PPO iteration), one line per run; returns ``out``."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    data = read_scalars(run_dir)
-    found = [(t, resolve_tag(t, data)) for t in tags]
-    found = [(t, name) for t, name in found if name is not None]
-    if not found:
-        raise ValueError(f"{run_dir}: none of the tags {', '.join(tags)} were logged")
-    tags = tuple(t for t, _ in found)
-    fig, axes = plt.subplots(1, len(tags), figsize=(4 * len(tags), 3.2))
-    for ax, (tag, name) in zip(axes if len(tags) > 1 else [axes], found):
-        x, y = data[name]
-        ax.plot(x, y, lw=1.2)
+    runs = [Path(run_dirs)] if isinstance(run_dirs, (str, Path)) else [Path(r) for r in run_dirs]
+    if not runs:
+        raise ValueError("no run folders given")
+    data = [read_scalars(r) for r in runs]
+    shown = [t for t in tags if any(resolve_tag(t, d) for d in data)]
+    if not shown:
+        raise ValueError(f"{', '.join(map(str, runs))}: none of the tags {', '.join(tags)} were logged")
+    fig, axes = plt.subplots(1, len(shown), figsize=(4 * len(shown), 3.2), squeeze=False)
+    for ax, tag in zip(axes[0], shown):
+        for run, d in zip(runs, data):
+            name = resolve_tag(tag, d)
+            if name is not None:
+                ax.plot(*d[name], lw=1.2, label=run.name if len(runs) > 1 else None)
         ax.set_title(tag, fontsize=9)
         ax.set_xlabel("PPO iteration")
         ax.grid(alpha=0.3)
-    fig.suptitle(title or str(run_dir))
+    if len(runs) > 1:
+        axes[0][0].legend(fontsize=7)
+    fig.suptitle(title or ", ".join(map(str, runs)))
     fig.tight_layout()
     fig.savefig(out, dpi=80)
     plt.close(fig)
@@ -75,13 +83,13 @@ def plot_curves(run_dir: Path, out: Path, tags: tuple[str, ...] = DEFAULT_TAGS, 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("run_dir")
-    ap.add_argument("--out", default=None)
+    ap.add_argument("run_dirs", nargs="+", help="run folder(s) with tensorboard event files")
+    ap.add_argument("--out", default=None, help="PNG path (default: <first run>/curves.png)")
     ap.add_argument("--title", default="")
     a = ap.parse_args(argv)
-    out = Path(a.out) if a.out else Path(a.run_dir) / "curves.png"
+    out = Path(a.out) if a.out else Path(a.run_dirs[0]) / "curves.png"
     try:
-        print(plot_curves(Path(a.run_dir), out, title=a.title))
+        print(plot_curves([Path(r) for r in a.run_dirs], out, title=a.title))
     except (FileNotFoundError, ValueError) as exc:
         print(f"curves: error: {exc}", file=sys.stderr)
         return 2
