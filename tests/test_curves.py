@@ -47,5 +47,7 @@ def test_several_runs_overlaid_and_a_missing_one_named(tmp_path: Path, capsys) -
     out = tmp_path / "both.png"
     assert curves.main([str(a), str(b), "--out", str(out)]) == 0
     assert out.read_bytes()[:4] == b"\x89PNG"
+    assert curves.main([str(a), "--tags", "Episode/rew_jump_height", "--out", str(out)]) == 2
+    assert "none of the tags Episode/rew_jump_height" in capsys.readouterr().err
     assert curves.main([str(a), str(tmp_path / "nope"), "--out", str(out)]) == 2
     assert "nope: no tensorboard event files" in capsys.readouterr().err

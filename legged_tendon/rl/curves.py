@@ -86,10 +86,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("run_dirs", nargs="+", help="run folder(s) with tensorboard event files")
     ap.add_argument("--out", default=None, help="PNG path (default: <first run>/curves.png)")
     ap.add_argument("--title", default="")
+    ap.add_argument("--tags", nargs="+", default=list(DEFAULT_TAGS),
+                    help=f"scalar tags to plot, one panel each (default: {' '.join(DEFAULT_TAGS)})")
     a = ap.parse_args(argv)
     out = Path(a.out) if a.out else Path(a.run_dirs[0]) / "curves.png"
     try:
-        print(plot_curves([Path(r) for r in a.run_dirs], out, title=a.title))
+        print(plot_curves([Path(r) for r in a.run_dirs], out, tags=tuple(a.tags), title=a.title))
     except (FileNotFoundError, ValueError) as exc:
         print(f"curves: error: {exc}", file=sys.stderr)
         return 2
