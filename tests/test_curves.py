@@ -51,3 +51,9 @@ def test_several_runs_overlaid_and_a_missing_one_named(tmp_path: Path, capsys) -
     assert "none of the tags Episode/rew_jump_height" in capsys.readouterr().err
     assert curves.main([str(a), str(tmp_path / "nope"), "--out", str(out)]) == 2
     assert "nope: no tensorboard event files" in capsys.readouterr().err
+
+
+def test_runs_of_different_experiments_get_colours_and_labels(tmp_path: Path) -> None:
+    runs = [tmp_path / "task_a" / "r1", tmp_path / "task_a" / "r2", tmp_path / "task_b" / "r1"]
+    assert curves._styles(runs) == [("task_a/r1", "C0", "-"), ("task_a/r2", "C0", "--"), ("task_b/r1", "C1", "-")]
+    assert curves._styles(runs[:2]) == [("r1", "C0", "-"), ("r2", "C0", "--")]

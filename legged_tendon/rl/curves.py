@@ -48,6 +48,20 @@ def read_scalars(run_dir: Path) -> dict[str, tuple[list[int], list[float]]]:
     return out
 
 
+def _styles(runs: list[Path]) -> list[tuple[str, str, str]]:
+    """(label, colour, line style) per run: runs of different experiments (parent folders, e.g. tasks) get
+    different colours and ``experiment/run`` labels, the runs of one experiment different line styles."""
+    groups = list(dict.fromkeys(r.parent.name for r in runs))
+    seen: dict[str, int] = {}
+    out = []
+    for r in runs:
+        g = r.parent.name
+        k = seen[g] = seen.get(g, -1) + 1
+        label = f"{g}/{r.name}" if len(groups) > 1 else r.name
+        out.append((label, f"C{groups.index(g) % 10}", ("-", "--", ":", "-.")[k % 4]))
+    return out
+
+
 def plot_curves(run_dirs: Path | list[Path], out: Path, tags: tuple[str, ...] = DEFAULT_TAGS,
                 title: str = "") -> Path:
     """One panel per tag found in any run (x: PPO iteration), one line per run; returns ``out``."""
@@ -63,12 +77,13 @@ def plot_curves(run_dirs: Path | list[Path], out: Path, tags: tuple[str, ...] = 
     shown = [t for t in tags if any(resolve_tag(t, d) for d in data)]
     if not shown:
         raise ValueError(f"{', '.join(map(str, runs))}: none of the tags {', '.join(tags)} were logged")
+    styles = _styles(runs)
     fig, axes = plt.subplots(1, len(shown), figsize=(4 * len(shown), 3.2), squeeze=False)
     for ax, tag in zip(axes[0], shown):
-        for run, d in zip(runs, data):
+        for run, d, (label, color, ls) in zip(runs, data, styles):
             name = resolve_tag(tag, d)
             if name is not None:
-                ax.plot(*d[name], lw=1.2, label=run.name if len(runs) > 1 else None)
+                ax.plot(*d[name], lw=1.2, color=color, ls=ls, label=label if len(runs) > 1 else None)
         ax.set_title(tag, fontsize=9)
         ax.set_xlabel("PPO iteration")
         ax.grid(alpha=0.3)

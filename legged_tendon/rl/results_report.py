@@ -53,7 +53,8 @@ def compare(a: tuple[float, float], b: tuple[float, float], n_seeds: int, lower_
 
 def _line(name: str, unit: str, fmt: str, a: tuple[float, float], b: tuple[float, float], labels: tuple[str, str],
           n: int, lower_is_better: bool) -> str:
-    return (f"{name} {a[0]:{fmt}} +- {a[1]:{fmt}} {unit} ({labels[0]}) vs {b[0]:{fmt}} +- {b[1]:{fmt}} {unit} "
+    u = f" {unit}" if unit else ""
+    return (f"{name} {a[0]:{fmt}} +- {a[1]:{fmt}}{u} ({labels[0]}) vs {b[0]:{fmt}} +- {b[1]:{fmt}}{u} "
             f"({labels[1]}): {labels[0]} {compare(a, b, n, lower_is_better)}")
 
 
@@ -66,7 +67,7 @@ def claims(s: dict, n_seeds: int = 1) -> list[str]:
         o, st, lab = ours["model"], static["model"], ("ours", "static")
         lines.append("Claim 2 (the dynamic bound protects the actuators better than a static limit while jumping as "
                      "high or higher), on the training model: "
-                     + "; ".join([_line("over-bound share", "", ".3f", o["over_bound_share"], st["over_bound_share"],
+                     + "; ".join([_line("over-bound share", "", ".3g", o["over_bound_share"], st["over_bound_share"],
                                         lab, n_seeds, True),
                                   _line("peak joint power", "W", ".0f", o["peak_joint_power"], st["peak_joint_power"],
                                         lab, n_seeds, True),
