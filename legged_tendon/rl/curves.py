@@ -1,5 +1,5 @@
 """Training curves from runs' tensorboard events -> PNG (reward, episode length, chosen terms); several
-runs (seeds, tasks) are overlaid in the same panels, labelled by run folder name.
+runs (seeds, tasks) are overlaid in the same panels: a colour per experiment folder, a line style per run.
 
     python -m legged_tendon.rl.curves logs/biped_jump/<run> [<run> ...] [--out curve.png]
 """

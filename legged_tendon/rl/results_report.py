@@ -10,6 +10,7 @@ and ``rl.closed_loop`` inside ``write_report``; ``rl.experiments`` does not impo
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -103,8 +104,6 @@ def write_report(results: dict, path: Path, command: str, hardware: str, fig_roo
     """docs/results.md-style Markdown: budget, tables (model, plant, drop), claims, figures. The figure paths
     in ``results["figures"]`` are relative to ``fig_root`` (the experiments folder; default: the report's
     folder) and are written relative to the report's folder."""
-    import os
-
     from legged_tendon.rl.closed_loop import report_section
 
     s = summary(results)
