@@ -22,8 +22,10 @@ def test_benchmark_env_cpu_table_and_json(tmp_path, capsys):
     assert "fell" not in captured.err  # the raw-physics baseline must stand under its own PD
     (row,) = json.loads(out.read_text())
     assert row["envs"] == 4 and row["device"] == "cpu"
-    for k in ("raw_s", "step_zero_s", "step_rand_s", "chain_s", "physics_s", "obs_rew_s", "reset_s", "ppo_samples_s"):
+    for k in ("raw_s", "step_zero_s", "step_rand_s", "chain_s", "ppo_samples_s"):
         assert math.isfinite(row[k]) and row[k] > 0, k
+    assert list(row["phases_s"]) == ["pre", "physics", "post", "outputs"]
+    assert all(v > 0 for v in row["phases_s"].values())
     assert math.isnan(row["host_syncs_per_step"]) and math.isnan(row["gpu_mem_per_env_kb"])  # CUDA-only columns
 
 

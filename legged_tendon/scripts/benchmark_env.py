@@ -58,31 +58,6 @@ def count_host_syncs(env, actions, steps: int = 5) -> float:
         torch.cuda.set_sync_debug_mode(0)
 
 
-def graph_vs_eager(env, steps: int = 5) -> float:
-    """Max |obs difference| after ``steps`` identical steps with and without the post-physics graph."""
-    import torch
-
-    if env.post_graph is None:
-        return float("nan")
-    snap = env._snapshot()
-    gen = env.generator.get_state()
-    hist, ptr, counter = env.action_hist.clone(), env._hist_ptr, env.common_step_counter
-    acts = [0.3 * torch.ones(env.num_envs, env.num_actions, device=env.device) * (k % 3 - 1) for k in range(steps)]
-    outs = []
-    graph = env.post_graph
-    for mode in ("graph", "eager"):
-        env._restore(snap)
-        env.generator.set_state(gen)
-        env.action_hist.copy_(hist)
-        env._hist_ptr, env.common_step_counter = ptr, counter
-        env.post_graph = graph if mode == "graph" else None
-        for a in acts:
-            env.step(a)
-        outs.append(env.obs_buf["critic"].clone())
-    env.post_graph = graph
-    return float((outs[0] - outs[1]).abs().max())
-
-
 def raw_physics_rate(env, steps: int) -> float:
     """Seconds per control step of plain Newton: the same biped, solver settings and substeps in
     separate worlds, standing under Newton's own implicit joint PD (no actuator chain, no env code),
@@ -109,43 +84,48 @@ def raw_physics_rate(env, steps: int) -> float:
     return sec
 
 
-def bench_size(task: str, n: int, device: str, steps: int, ppo_iters: int) -> dict:
+def bench_size(task: str, n: int, device: str, steps: int, ppo_iters: int, compile_post: bool = False,
+               check_steps: int = 20) -> dict:
     import torch
     import warp as wp
 
+    from legged_tendon.envs.consistency import compare_envs
     from legged_tendon.envs.registry import make_env
+    from legged_tendon.scripts.profile_step import kernel_table, phase_split
 
     mem0 = torch.cuda.memory_allocated() if device.startswith("cuda") else 0
     wp_mem0 = wp.get_mempool_used_mem_current(device) if device.startswith("cuda") else 0
+    over = {"env.num_envs": n, "domain_rand.push_robots": False, "sim.compile_post_physics": compile_post}
     t0 = time.perf_counter()
-    env, _ = make_env(task, {"env.num_envs": n, "domain_rand.push_robots": False}, device=device)
+    env, _ = make_env(task, over, device=device)
     build_s = time.perf_counter() - t0
     zeros = torch.zeros(n, env.num_actions, device=device)
     rand = lambda: 0.5 * torch.randn(n, env.num_actions, device=device)
     w = env.worlds
-    r = {"envs": n, "device": device, "build_s": build_s}
+    r = {"envs": n, "device": device, "build_s": build_s, "post_graph": env.post_graph is not None,
+         "compiled": env.post_compiled}
+    if r["post_graph"] or r["compiled"]:  # the optimised step must compute what the eager one computes
+        ref, _ = make_env(task, {**over, "sim.graph_post_physics": False, "sim.compile_post_physics": False},
+                          device=device)
+        d = compare_envs(env, ref, steps=check_steps)
+        r["check"] = d.format()
+        r["check_obs_diff"], r["check_done_mismatch"] = d.obs, d.dones
+        ref.reset()
+        r["step_rand_eager_s"] = _rate(lambda: ref.step(rand()), ref, steps)
+        del ref
     r["raw_s"] = raw_physics_rate(env, steps)
     env.reset()
     r["step_zero_s"] = _rate(lambda: env.step(zeros), env, steps)
     env.reset()
     r["step_rand_s"] = _rate(lambda: env.step(rand()), env, steps)
-    r["post_graph"] = env.post_graph is not None
-    if env.post_graph is not None:
-        graph = env.post_graph
-        env.post_graph = None
-        env.reset()
-        r["step_zero_eager_s"] = _rate(lambda: env.step(zeros), env, steps)
-        env.post_graph = graph
-        r["graph_vs_eager_obs_diff"] = graph_vs_eager(env)
-    # split of one step
-    ch = env.chain
-    chain_call = lambda: ch.step(w.q, w.qd, env.chain_actions_wp, w.joint_f)
-    r["chain_s"] = _rate(chain_call, env, steps) * env.cfg.control.decimation
-    r["physics_s"] = _rate(env.simulate, env, steps)
-    r["obs_rew_s"] = _rate(lambda: (env._update_state(), env._check_termination(), env._compute_reward(),
-                                    env._compute_observations()), env, steps)
-    none = torch.zeros(n, dtype=torch.bool, device=device)
-    r["reset_s"] = _rate(lambda: env._reset_envs(none), env, steps)
+    r["phases_s"] = phase_split(env, steps)   # consecutive phases of env.step: they add up to the step
+    if device.startswith("cuda"):
+        by_kind, _, _ = kernel_table(env, min(steps, 20))
+        r["chain_s"] = by_kind.get("actuator chain", 0.0)
+    else:
+        ch = env.chain
+        r["chain_s"] = _rate(lambda: ch.step(w.q, w.qd, env.chain_actions_wp, w.joint_f), env, steps) * \
+            env.cfg.control.decimation
     r["host_syncs_per_step"] = count_host_syncs(env, zeros)
     if device.startswith("cuda"):
         used = torch.cuda.memory_allocated() - mem0 + wp.get_mempool_used_mem_current(device) - wp_mem0
@@ -175,23 +155,35 @@ def _ppo_rate(env, task: str, device: str, iters: int) -> float:
 
 
 def format_table(rows: list[dict]) -> str:
+    """One line per env count; the phase shares (pre / physics / post / outputs) add up to 100 % of a
+    random-action step, chain% is the actuator chain's GPU kernel time in that step."""
     hdr = (f"{'device':<8} {'envs':>6} {'raw phys/s':>11} {'step0 /s':>10} {'stepR /s':>10} {'ratio':>6} "
-           f"{'phys%':>6} {'chain%':>6} {'obs+rew%':>8} {'reset%':>6} {'KB/env':>7} {'syncs':>5} {'PPO samp/s':>11}")
+           f"{'pre%':>5} {'phys%':>6} {'post%':>6} {'out%':>5} {'chain%':>6} {'KB/env':>7} {'syncs':>5} "
+           f"{'PPO samp/s':>11}")
     out = [hdr]
     for r in rows:
         n = r["envs"]
-        tot = r["step_zero_s"]
-        pct = lambda k: 100.0 * r[k] / tot
+        ph = r["phases_s"]
+        tot = sum(ph.values())
+        pct = lambda k: 100.0 * ph.get(k, 0.0) / tot
         out.append(f"{r['device']:<8} {n:>6} {n / r['raw_s']:>11.0f} {n / r['step_zero_s']:>10.0f} "
-                   f"{n / r['step_rand_s']:>10.0f} {r['raw_s'] / r['step_zero_s']:>6.2f} {pct('physics_s'):>6.1f} "
-                   f"{pct('chain_s'):>6.2f} {pct('obs_rew_s'):>8.1f} {pct('reset_s'):>6.1f} "
-                   f"{r['gpu_mem_per_env_kb']:>7.1f} {r['host_syncs_per_step']:>5.1f} {r['ppo_samples_s']:>11.0f}")
+                   f"{n / r['step_rand_s']:>10.0f} {r['raw_s'] / r['step_rand_s']:>6.2f} {pct('pre'):>5.1f} "
+                   f"{pct('physics'):>6.1f} {pct('post'):>6.1f} {pct('outputs'):>5.1f} "
+                   f"{100.0 * r['chain_s'] / tot:>6.2f} {r['gpu_mem_per_env_kb']:>7.1f} "
+                   f"{r['host_syncs_per_step']:>5.1f} {r['ppo_samples_s']:>11.0f}")
     for r in rows:
-        if r.get("post_graph"):
-            out.append(f"{r['device']} {r['envs']}: env.step without the post-physics CUDA graph "
-                       f"{r['envs'] / r['step_zero_eager_s']:.0f} steps/s; graph-vs-eager max |obs diff| "
-                       f"{r['graph_vs_eager_obs_diff']:.2e}")
+        if "check" in r:
+            opt = ("graph" if r["post_graph"] else "") + (" + compile" if r["compiled"] else "")
+            out.append(f"{r['device']} {r['envs']}: eager env.step (random actions) {r['envs'] / r['step_rand_eager_s']:.0f}"
+                       f" steps/s; {opt.strip()} vs eager from construction: {r['check']}")
     return "\n".join(out)
+
+
+def check_failures(rows: list[dict], tol: float) -> list[str]:
+    """Sizes whose optimised step differs from the eager step beyond ``tol`` (or in any done flag)."""
+    return [f"{r['device']} {r['envs']} envs: max |obs diff| {r['check_obs_diff']:.2e}, "
+            f"{r['check_done_mismatch']} done mismatches" for r in rows
+            if "check" in r and (r["check_obs_diff"] > tol or r["check_done_mismatch"] > 0)]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -202,18 +194,26 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=50, help="timed steps per measurement")
     ap.add_argument("--ppo_iters", type=int, default=2, help="timed PPO iterations (0 to skip)")
     ap.add_argument("--json", default=None, help="also write the rows as JSON here")
+    ap.add_argument("--compile", action="store_true", help="torch.compile the post-physics step")
+    ap.add_argument("--tol", type=float, default=None,
+                    help="allowed optimised-vs-eager max |obs diff| (default 1e-5; 1e-3 with --compile); beyond it "
+                         "the benchmark exits 1")
     args = ap.parse_args(argv)
     if any(n < 1 for n in args.envs) or args.steps < 1:
         ap.error("--envs and --steps must be >= 1")
     rows = []
     for n in args.envs:
         print(f"[bench] {args.task} envs={n} device={args.device} ...", file=sys.stderr, flush=True)
-        rows.append(bench_size(args.task, n, args.device, args.steps, args.ppo_iters))
+        rows.append(bench_size(args.task, n, args.device, args.steps, args.ppo_iters, args.compile))
         print(format_table(rows[-1:]), flush=True)  # each size as soon as it is measured
         if args.json:
             with open(args.json, "w") as f:
                 json.dump(rows, f, indent=2)
     print(format_table(rows))
+    tol = args.tol if args.tol is not None else (1e-3 if args.compile else 1e-5)
+    if bad := check_failures(rows, tol):
+        print("[bench] FAILED: the optimised env.step differs from the eager step: " + "; ".join(bad), file=sys.stderr)
+        return 1
     return 0
 
 

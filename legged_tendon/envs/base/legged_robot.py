@@ -246,6 +246,9 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
                     self.pool.reserve(f"noise_{name}", w)
         self.pool.finalize()
         self.obs_buf = TensorDict({g: z(n, w) for g, w in widths.items()}, batch_size=[n], device=dev)
+        self._obs_out = {g: self.obs_buf[g] for g in widths}  # the TensorDict's own tensors, written in place
+        self._post_torch_fn, self._post_obs_fn = self._post_torch, self._post_obs
+        self.post_compiled = False  # True once torch.compile'd post-physics functions are in use
 
     # ------------------------------------------------------------------ physics
     def _physics(self) -> None:
@@ -268,31 +271,59 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
             self.graph = cap.graph
 
     def _capture_post(self) -> None:
-        """Capture the post-physics torch work (state, rewards, resets, observations) as a CUDA graph."""
+        """Optionally compile (``sim.compile_post_physics``: torch.compile fuses the post-physics torch work
+        into a few kernels) and capture (``sim.graph_post_physics``, CUDA) the post-physics step. Warm-up
+        runs change nothing the caller can see: the state is restored afterwards."""
         self.post_graph = None
-        if not (self.wp_device.is_cuda and bool(self.cfg.sim.graph_post_physics)):
+        want_graph = self.wp_device.is_cuda and bool(self.cfg.sim.graph_post_physics)
+        if not (want_graph or self.cfg.sim.compile_post_physics):
             return
-        stream = torch.cuda.current_stream()
         saved = self._snapshot()
-        try:
-            for _ in range(2):  # warm-up on the capture stream
-                self._post_physics()
-            graph = torch.cuda.CUDAGraph()
-            with torch.cuda.graph(graph, stream=stream):
-                self._post_physics()
-            self.post_graph = graph
-        except Exception as exc:  # pragma: no cover - CUDA only
-            print(f"[env] post-physics CUDA graph capture failed ({exc!r}); running it eagerly")
-            self.post_graph = None
+        if self.cfg.sim.compile_post_physics:
+            self._compile_post()
+        if want_graph:
+            stream = torch.cuda.current_stream()
+            try:
+                for _ in range(2):  # warm-up on the capture stream
+                    self._post_physics()
+                graph = torch.cuda.CUDAGraph()
+                with torch.cuda.graph(graph, stream=stream):
+                    self._post_physics()
+                self.post_graph = graph
+            except Exception as exc:  # pragma: no cover - CUDA only
+                print(f"[env] post-physics CUDA graph capture failed ({exc!r}); running it eagerly")
+                self.post_graph = None
         self._restore(saved)
+
+    def _compile_post(self) -> None:
+        """torch.compile the two torch-only parts of the post-physics step; falls back to eager (with one
+        printed line) when the compiler is not usable here."""
+        try:
+            a = torch.compile(self._post_torch, dynamic=False)
+            b = torch.compile(self._post_obs, dynamic=False)
+            a()
+            self._reset_warp(self.reset_buf)
+            b()
+        except Exception as exc:  # no compiler / backend on this machine
+            print(f"[env] torch.compile of the post-physics step failed ({type(exc).__name__}: "
+                  f"{str(exc).splitlines()[0] if str(exc) else ''}); running it uncompiled")
+            return
+        self._post_torch_fn, self._post_obs_fn = a, b
+        self.post_compiled = True
 
     def _snapshot(self) -> dict[str, torch.Tensor]:
         return {"q": self.joint_q.clone(), "qd": self.joint_qd.clone(), "len": self.episode_length_buf.clone()}
 
     def _restore(self, saved: dict[str, torch.Tensor]) -> None:
+        """Back to the state of ``saved`` after a reset of every env; episode bookkeeping cleared."""
         self.joint_q.copy_(saved["q"])
         self.joint_qd.copy_(saved["qd"])
         self.episode_length_buf.copy_(saved["len"])
+        for d in (self.episode_sums, self.last_episode_sums, self.extras["episode"]):
+            for v in d.values():
+                v.zero_()
+        self.finished_once.zero_()
+        self.bad_state_count.zero_()
         self.reset()
 
     def simulate(self) -> None:
@@ -309,16 +340,33 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         """Apply policy actions (N, D) for one control step."""
+        for _, phase in self.step_phases(actions):
+            out = phase()
+        return out
+
+    def step_phases(self, actions: torch.Tensor) -> list[tuple[str, Any]]:
+        """The phases of ``step`` in order, as (name, callable); ``step`` runs exactly these (profilers time
+        them one by one). The last returns step's result."""
+        return [("pre", lambda: self._step_pre(actions)), ("physics", self._step_physics),
+                ("post", self._step_post), ("outputs", self._step_outputs)]
+
+    def _step_pre(self, actions: torch.Tensor) -> None:
         self.pool.refresh()
         self._actions_in.copy_(actions)
         domain_rand.push(self)
         self._pre_physics()
+
+    def _step_physics(self) -> None:
         self.simulate()
         self.common_step_counter += 1
+
+    def _step_post(self) -> None:
         if self.post_graph is not None:
             self.post_graph.replay()
         else:
             self._post_physics()
+
+    def _step_outputs(self) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         # copies: the env reuses its buffers in place next step, while rsl_rl keeps references
         # (PPO.act stores the observation TensorDict before the step that would overwrite it)
         return self.obs_buf.clone(), self.rew_buf.clone(), self.reset_buf.clone(), self.extras
@@ -336,11 +384,20 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         self.last_dof_vel.copy_(self.dof_vel)
 
     def _post_physics(self) -> None:
-        self.episode_length_buf += 1
+        """Torch part (state, terminations, rewards, reset writes) -> Warp resets -> observations."""
+        self._post_torch_fn()
+        self._reset_warp(self.reset_buf)
+        self._post_obs_fn()
+
+    def _post_torch(self) -> None:
+        self._episode_length_buf.add_(1)
         self._update_state()
         self._check_termination()
         self._compute_reward()
         self._reset_done()
+
+    def _post_obs(self) -> None:
+        self._update_state()
         self._compute_observations()
 
     def reset(self) -> tuple[TensorDict, dict]:
@@ -384,6 +441,7 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
             self.rew_buf.clamp_(min=0.0)
 
     def _reset_done(self) -> None:
+        """Episode bookkeeping of the envs that are done, then their reset writes (torch part)."""
         done = self.reset_buf
         ep_s = float(self.cfg.env.episode_length_s)
         self.finished_once |= done
@@ -393,11 +451,15 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
             self.extras["episode"][f"rew_{name}"].copy_(self.last_episode_sums[name].sum() / count / ep_s)
             self.episode_sums[name].masked_fill_(done, 0.0)
         self.bad_state_count += self.bad_state_buf.sum()
-        self._reset_envs(done)
-        self._update_state()
+        self._reset_torch(done)
 
     def _reset_envs(self, mask: torch.Tensor) -> None:
         """Reset the envs in ``mask`` (bool, N) to a randomised default state; device-only."""
+        self._reset_torch(mask)
+        self._reset_warp(mask)
+
+    def _reset_torch(self, mask: torch.Tensor) -> None:
+        """The torch part of a reset: new joint state, masks for the Warp part, buffers, domain randomisation."""
         init = self.cfg.init_state
         m = mask[:, None]
         pool = self.pool
@@ -410,14 +472,18 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         self.joint_q.copy_(torch.where(m, new_q, self.joint_q))
         self.joint_qd.copy_(torch.where(m, new_qd, self.joint_qd))
         self.world_mask[: self.num_envs] = mask
-        self.worlds.reset_worlds(self.world_mask_wp)
         self.chain_mask.copy_(mask.to(torch.int32))
-        self.chain.reset(self.chain_mask)
         for buf in (self.actions, self.last_actions, self.last_dof_vel):
             buf.masked_fill_(m, 0.0)
         self.action_hist.masked_fill_(mask[:, None, None], 0.0)
-        self.episode_length_buf.masked_fill_(mask, 0)
+        self._episode_length_buf.masked_fill_(mask, 0)
         domain_rand.resample_on_reset(self, mask)
+
+    def _reset_warp(self, mask: torch.Tensor) -> None:
+        """The Warp part of a reset (after ``_reset_torch`` wrote the masks): solver buffers and forward
+        kinematics of the masked worlds, the actuator chain's state."""
+        self.worlds.reset_worlds(self.world_mask_wp)
+        self.chain.reset(self.chain_mask)
 
     # ------------------------------------------------------------------ observations
     def _compute_observations(self) -> None:
@@ -429,10 +495,8 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
                 if group == "policy":
                     t = self._add_noise(name, t)
                 terms.append(t)
-            out = self.obs_buf[group]
-            torch.cat(terms, dim=1, out=out)
-            torch.nan_to_num_(out, nan=0.0, posinf=clip, neginf=-clip)
-            out.clamp_(-clip, clip)
+            out = torch.nan_to_num(torch.cat(terms, dim=1), nan=0.0, posinf=clip, neginf=-clip)
+            self._obs_out[group].copy_(out.clamp(-clip, clip))
 
     def _add_noise(self, name: str, t: torch.Tensor) -> torch.Tensor:
         nz = self.cfg.noise

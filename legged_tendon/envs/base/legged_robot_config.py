@@ -125,6 +125,7 @@ class LeggedRobotCfg(BaseConfig):
         cone = "pyramidal"
         use_cuda_graph = True            # capture the physics substeps as a Warp graph (CUDA; CPU with MuJoCo)
         graph_post_physics = True        # capture state/reward/reset/obs torch work as a CUDA graph (CUDA)
+        compile_post_physics = False     # torch.compile the post-physics torch work (fewer, fused kernels)
 
 
 class LeggedRobotCfgPPO(BaseConfig):

@@ -1,0 +1,62 @@
+"""Check that the optimised env.step (post-physics CUDA graph, torch.compile) matches the eager step.
+
+    python legged_tendon/scripts/check_step.py --device cuda:0 --envs 1024 4096      # graph vs eager
+    python legged_tendon/scripts/check_step.py --device cuda:0 --envs 4096 --compile # + torch.compile
+    python legged_tendon/scripts/check_step.py --device cpu --envs 8 --compile
+
+Builds the task twice from the same seed (optimised, and plain eager), steps both with the same random
+actions (episode counters set near the time limit so resets happen), prints the largest difference
+per observation term and exits 1 when observations, rewards or dones differ beyond --tol.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+os.environ.setdefault("GIT_PYTHON_REFRESH", "quiet")
+os.environ.setdefault("MUJOCO_GL", "disable")
+
+
+def check(task: str, n: int, device: str, steps: int, compile_post: bool, tol: float) -> tuple[bool, str]:
+    """(passed, report) for one env size."""
+    from legged_tendon.envs.consistency import compare_envs
+    from legged_tendon.envs.registry import make_env
+
+    base = {"env.num_envs": n, "domain_rand.push_robots": False}
+    fast, _ = make_env(task, {**base, "sim.graph_post_physics": True, "sim.compile_post_physics": compile_post},
+                       device=device)
+    ref, _ = make_env(task, {**base, "sim.graph_post_physics": False, "sim.compile_post_physics": False},
+                      device=device)
+    what = ("graph" if fast.post_graph is not None else "no graph") + \
+        (" + compile" if fast.post_compiled else "")
+    d = compare_envs(fast, ref, steps=steps, tol=tol)
+    ok = d.ok(tol)
+    return ok, f"{device} {n} envs, {what} vs eager: {'OK' if ok else 'MISMATCH'} - {d.format()}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--task", default="biped_jump")
+    ap.add_argument("--device", default="cuda:0")
+    ap.add_argument("--envs", type=int, nargs="+", default=[1024])
+    ap.add_argument("--steps", type=int, default=20, help="compared steps (default 20)")
+    ap.add_argument("--compile", action="store_true", help="also torch.compile the post-physics step")
+    ap.add_argument("--tol", type=float, default=None,
+                    help="allowed max |difference| (default 1e-5; 1e-3 with --compile, whose fused kernels round "
+                         "differently and the contact dynamics amplify that)")
+    args = ap.parse_args(argv)
+    if any(n < 1 for n in args.envs) or args.steps < 1:
+        ap.error("--envs and --steps must be >= 1")
+    tol = args.tol if args.tol is not None else (1e-3 if args.compile else 1e-5)
+    failed = 0
+    for n in args.envs:
+        ok, text = check(args.task, n, args.device, args.steps, args.compile, tol)
+        print(text, flush=True)
+        failed += not ok
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
