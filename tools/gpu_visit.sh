@@ -31,8 +31,10 @@ PY
   git log -1 --format="commit %H %s" 2>/dev/null || true
 }
 p_check() {
-  python legged_tendon/scripts/check_step.py --device cuda:0 --envs 1024 4096 --steps 20; echo "graph rc=$?"
-  python legged_tendon/scripts/check_step.py --device cuda:0 --envs 4096 --steps 20 --compile; echo "compile rc=$?"
+  python legged_tendon/scripts/check_step.py --device cuda:0 --envs 256 --state 3; echo "state rc=$?"
+  python legged_tendon/scripts/check_step.py --device cuda:0 --envs 1024 --steps 20; echo "graph rc=$?"
+  python legged_tendon/scripts/check_step.py --device cuda:0 --envs 1024 --steps 20 --set sim.graph_warp_resets=False
+  echo "graph without Warp resets rc=$?"
 }
 p_profile() {
   python legged_tendon/scripts/profile_step.py --device cuda:0 --envs 4096 16384 --json "$ROOT/out/profile.json"
@@ -41,32 +43,39 @@ p_profile() {
 }
 p_bench() {
   timeout ${BENCH_S:-420} python legged_tendon/scripts/benchmark_env.py --device cuda:0 --envs ${BENCH_ENVS:-4096 16384 1024} \
-    --steps 50 --ppo_iters 2 $(comp) --json "$ROOT/out/bench_env.json"; echo "bench_env rc=$?"
+    --steps ${BENCH_STEPS:-50} --ppo_iters ${BENCH_PPO:-2} $(comp) --json "$ROOT/out/bench_env.json"; echo "bench_env rc=$?"
+  [ "${BENCH_ALL:-0}" = 1 ] || return 0
   timeout 60 python legged_tendon/scripts/benchmark_kernels.py --device cuda:0 --envs 4096 16384; echo "kernels rc=$?"
   timeout 120 python legged_tendon/scripts/benchmark_replay.py --device cuda:0; echo "replay rc=$?"
 }
 p_ttj() {
   python legged_tendon/scripts/benchmark_time_to_jump.py --device cuda:0 --num_envs 4096 --max_time_s ${TTJ_S:-100} \
-    --save_interval 10 --log_root "$ROOT/ttj" $(comp) --json "$ROOT/out/time_to_jump.json"; echo "ttj rc=$?"
+    --save_interval 10 --log_root "$ROOT/ttj" --eval_envs 32 --eval_seconds 6 $(comp) \
+    --json "$ROOT/out/time_to_jump.json"; echo "ttj rc=$?"
 }
 p_exp() {
   python legged_tendon/scripts/experiments.py --device cuda:0 --num_envs 4096 --seeds 1 2 3 4 5 \
     --iterations ${EXP_ITERS:-200} --jobs ${EXP_JOBS:-5} --eval_envs 64 --eval_seconds 10 --close_loop \
-    --close_loop_iterations 150 --out "$ROOT/exp" ${EXP_ARGS:-}; echo "exp rc=$?"
+    --close_loop_iterations ${EXP_CL_ITERS:-150} --out "$ROOT/exp" $( [ "${COMPILE:-0}" = 1 ] && echo "--set sim.compile_post_physics=True") \
+    ${EXP_ARGS:-}; echo "exp rc=$?"
 }
 pack() {
   tar czf "$OUT/out.tgz" -C "$ROOT" out 2>/dev/null
-  [ -f "$ROOT/visit.log" ] && gzip -c "$ROOT/visit.log" > "$OUT/visit_log.gz"
+  cat "$ROOT"/visit*.log 2>/dev/null | gzip -c > "$OUT/visit_log.gz"
   [ -d "$ROOT/ttj" ] && tar czf "$OUT/ttj.tgz" --exclude='*.pt' -C "$ROOT" ttj
   [ -d "$ROOT/exp" ] && tar czf "$OUT/exp.tgz" --exclude='*.pt' -C "$ROOT" exp
   ls -la "$OUT"
 }
-alive() { [ -f "$ROOT/visit.pid" ] && kill -0 "$(cat "$ROOT/visit.pid")" 2>/dev/null; }
+alive() { for f in "$ROOT"/visit.pid "$ROOT"/bg_*.pid; do [ -f "$f" ] && kill -0 "$(cat "$f")" 2>/dev/null && return 0; done; return 1; }
 
 case "$phase" in
   start)
     setsid nohup bash "$0" _run "$@" > "$ROOT/visit.log" 2>&1 < /dev/null &
     echo $! > "$ROOT/visit.pid"; sleep 1; echo "[visit] started phases: $* (pid $(cat "$ROOT/visit.pid"))" ;;
+  start_bg)  # one phase in its own background process, beside the sequence started by 'start'
+    p=${1:?phase}
+    setsid nohup bash "$0" _run "$p" > "$ROOT/visit_$p.log" 2>&1 < /dev/null &
+    echo $! > "$ROOT/bg_$p.pid"; echo "[visit] started $p in the background (pid $!)" ;;
   _run)
     for p in "$@"; do
       echo "[visit] phase $p start t=$(el)s"
@@ -77,7 +86,7 @@ case "$phase" in
   watch)
     secs=${1:?seconds}
     while [ "$(el)" -lt "$secs" ] && alive; do sleep 5; done
-    grep "^\[visit\]\|rc=\|MISMATCH\|OK -" "$ROOT/visit.log" | tail -20
+    cat "$ROOT"/visit*.log 2>/dev/null | grep "^\[visit\]\|rc=\|MISMATCH\|OK -" | tail -20
     for f in "$ROOT"/out/*.txt; do [ -f "$f" ] && { echo "--- $(basename "$f") (tail)"; grep -v "linesearch\|To disable\|Module \|^Warp\|CUDA Toolkit\|Devices:\|\"cpu\"\|\"cuda:0\"\|Kernel cache\|warp cache" "$f" | tail -n ${TAIL:-12}; }; done
     grep -E "^\[experiments\]" "$ROOT/exp.log" 2>/dev/null | tail -4
     alive && echo "[visit] still running after $(el) s" || echo "[visit] background phases finished"

@@ -80,3 +80,58 @@ def compare_envs(env_a, env_b, steps: int = 20, seed: int = 0, action_std: float
             if v > tol and name not in d.first_step:
                 d.first_step[name] = k
     return d
+
+
+def _arrays_of(obj, prefix: str, out: dict, depth: int = 0) -> None:
+    """Collect torch tensors and Warp arrays reachable as attributes (one level into dicts)."""
+    import warp as wp
+
+    items = vars(obj).items() if hasattr(obj, "__dict__") else ()
+    for name, v in items:
+        key = f"{prefix}{name}"
+        if isinstance(v, torch.Tensor):
+            out[key] = v
+        elif isinstance(v, wp.array):
+            out[key] = v
+        elif isinstance(v, dict) and depth == 0:
+            for k2, v2 in v.items():
+                if isinstance(v2, (torch.Tensor, wp.array)):
+                    out[f"{key}[{k2}]"] = v2
+
+
+def state_arrays(env) -> dict:
+    """Every device array of the env that a step reads or writes: the env's own tensors, the actuator
+    chain, the Newton state and control, and the solver's internal data (MuJoCo-Warp ``mjw_data``)."""
+    out: dict = {}
+    _arrays_of(env, "env.", out)
+    _arrays_of(env.chain, "chain.", out)
+    w = env.worlds
+    _arrays_of(w.state, "state.", out)
+    _arrays_of(w.control, "control.", out)
+    data = getattr(w.solver, "mjw_data", None)
+    if data is not None:
+        _arrays_of(data, "mjw_data.", out)
+    return out
+
+
+def state_diff(env_a, env_b, top: int = 12) -> list[tuple[str, float]]:
+    """(name, max |a - b|) of the device arrays that differ between two envs, largest first."""
+    import numpy as np
+    import warp as wp
+
+    a, b = state_arrays(env_a), state_arrays(env_b)
+    rows = []
+    for name in sorted(set(a) & set(b)):
+        x, y = a[name], b[name]
+        xa = x.detach().cpu().numpy() if isinstance(x, torch.Tensor) else x.numpy() if isinstance(x, wp.array) else None
+        ya = y.detach().cpu().numpy() if isinstance(y, torch.Tensor) else y.numpy() if isinstance(y, wp.array) else None
+        if xa is None or ya is None or xa.shape != ya.shape or xa.dtype.kind not in "fiub":
+            continue
+        xa, ya = xa.astype(np.float64), ya.astype(np.float64)
+        both_nan = np.isnan(xa) & np.isnan(ya)
+        d = np.where(both_nan, 0.0, np.abs(xa - ya))
+        m = float(np.nanmax(d)) if d.size else 0.0
+        if m > 0 or np.isnan(m):
+            rows.append((name, m))
+    rows.sort(key=lambda r: -r[1] if r[1] == r[1] else -np.inf)
+    return rows[:top] if top else rows

@@ -64,6 +64,7 @@ class Budget:
     close_loop_iterations: int = 0   # PPO iterations of the warm-started retraining; 0 = ``iterations``
     close_loop_envs: int = 4         # envs of the identification rollout (eval_seconds each)
     max_time_s: float | None = None  # wall-clock budget of each training's learning loop, s (None: no limit)
+    env_overrides: dict = field(default_factory=dict)  # env config overrides of every training and evaluation
 
     def to_json(self) -> str:
         """The budget as one JSON string (``from_json`` gives it back; plant values are JSON scalars)."""
@@ -95,7 +96,8 @@ def _train(task: str, seed: int, b: Budget, log_root: Path) -> Path:
     args = argparse.Namespace(task=task, num_envs=b.num_envs, seed=seed, max_iterations=b.iterations,
                               device=b.device, headless=True, resume=False, load_run=None, checkpoint=None,
                               experiment_name=None, run_name=f"exp_s{seed}", distributed=False, log_root=None,
-                              max_time_s=b.max_time_s, set=[], env_overrides={}, train_overrides={})
+                              max_time_s=b.max_time_s, set=[], env_overrides=dict(b.env_overrides),
+                              train_overrides={})
     return train(args, log_root)
 
 
@@ -131,7 +133,7 @@ def run_unit(task: str, seed: int, b: Budget, out: Path, progress: Callable[[str
     run_dir = _train(task, seed, b, out / "logs")
     train_s = time.time() - t0
     ckpt = find_checkpoint(run_dir)
-    ev = eval_overrides(b.eval_envs, nominal=True)
+    ev = {**b.env_overrides, **eval_overrides(b.eval_envs, nominal=True)}
     m_model, ro_model, _, _ = evaluate(task, run_dir, ckpt, ev, b.device, b.eval_seconds, seed)
     m_plant, ro_plant, _, _ = evaluate(task, run_dir, ckpt, {**ev, **b.plant}, b.device, b.eval_seconds, seed)
     entry = {"task": task, "seed": seed, "run_dir": str(run_dir), "model": m_model, "plant": m_plant,
@@ -233,6 +235,9 @@ def main_args(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--close_loop_iterations", type=int, default=0,
                     help="PPO iterations of the warm-started retraining (default: --iterations)")
     ap.add_argument("--close_loop_envs", type=int, default=4, help="envs of the identification rollout")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="env config override of every training and evaluation (repeatable), e.g. "
+                         "--set sim.compile_post_physics=True")
     ap.add_argument("--jobs", type=int, default=1,
                     help="(task, seed) units run at once, each in its own process (default 1: one after another)")
     ap.add_argument("--max_time_s", type=float, default=None,

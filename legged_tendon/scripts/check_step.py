@@ -19,18 +19,35 @@ os.environ.setdefault("GIT_PYTHON_REFRESH", "quiet")
 os.environ.setdefault("MUJOCO_GL", "disable")
 
 
-def check(task: str, n: int, device: str, steps: int, compile_post: bool, tol: float) -> tuple[bool, str]:
-    """(passed, report) for one env size."""
-    from legged_tendon.envs.consistency import compare_envs
+def check(task: str, n: int, device: str, steps: int, compile_post: bool, tol: float, extra: dict | None = None,
+          state_steps: int = 0) -> tuple[bool, str]:
+    """(passed, report) for one env size. ``extra``: env overrides for both envs; ``state_steps`` > 0 also
+    prints, after each of the first that many steps, every device array that differs (envs, chain,
+    Newton state, solver data)."""
+    from legged_tendon.envs.consistency import compare_envs, state_diff
     from legged_tendon.envs.registry import make_env
 
-    base = {"env.num_envs": n, "domain_rand.push_robots": False}
+    base = {"env.num_envs": n, "domain_rand.push_robots": False, **(extra or {})}
     fast, _ = make_env(task, {**base, "sim.graph_post_physics": True, "sim.compile_post_physics": compile_post},
                        device=device)
     ref, _ = make_env(task, {**base, "sim.graph_post_physics": False, "sim.compile_post_physics": False},
                       device=device)
     what = ("graph" if fast.post_graph is not None else "no graph") + \
-        (" + compile" if fast.post_compiled else "")
+        (" + compile" if fast.post_compiled else "") + (f" {extra}" if extra else "")
+    lines = []
+    if state_steps:
+        rows = state_diff(fast, ref)
+        lines.append(f"  after construction: {len(rows)} arrays differ " + " ".join(f"{k}={v:.1e}" for k, v in rows))
+        import torch
+
+        for k in range(1, state_steps + 1):
+            a = 0.3 * torch.ones(n, fast.num_actions, device=device) * (1 if k % 2 else -1)
+            fast.step(a)
+            ref.step(a)
+            rows = state_diff(fast, ref)
+            lines.append(f"  after step {k}: {len(rows)} arrays differ " + " ".join(f"{k2}={v:.1e}" for k2, v in rows))
+        print("\n".join(lines), flush=True)
+        return True, "(state diff only)"
     d = compare_envs(fast, ref, steps=steps, tol=tol)
     ok = d.ok(tol)
     return ok, f"{device} {n} envs, {what} vs eager: {'OK' if ok else 'MISMATCH'} - {d.format()}"
@@ -43,6 +60,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--envs", type=int, nargs="+", default=[1024])
     ap.add_argument("--steps", type=int, default=20, help="compared steps (default 20)")
     ap.add_argument("--compile", action="store_true", help="also torch.compile the post-physics step")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="env config override for both envs (repeatable), e.g. sim.graph_warp_resets=False")
+    ap.add_argument("--state", type=int, default=0, metavar="K",
+                    help="diagnose: print the device arrays that differ after each of the first K steps (constant "
+                         "actions, all envs reset at the start)")
     ap.add_argument("--tol", type=float, default=None,
                     help="allowed max |difference| (default 1e-5; 1e-3 with --compile, whose fused kernels round "
                          "differently and the contact dynamics amplify that)")
@@ -50,9 +72,20 @@ def main(argv: list[str] | None = None) -> int:
     if any(n < 1 for n in args.envs) or args.steps < 1:
         ap.error("--envs and --steps must be >= 1")
     tol = args.tol if args.tol is not None else (1e-3 if args.compile else 1e-5)
+    import ast
+
+    extra = {}
+    for item in args.set:
+        key, sep, raw = item.partition("=")
+        if not sep:
+            ap.error(f"--set {item!r}: expected KEY=VALUE")
+        try:
+            extra[key.strip()] = ast.literal_eval(raw.strip())
+        except (ValueError, SyntaxError):
+            extra[key.strip()] = raw.strip()
     failed = 0
     for n in args.envs:
-        ok, text = check(args.task, n, args.device, args.steps, args.compile, tol)
+        ok, text = check(args.task, n, args.device, args.steps, args.compile, tol, extra, args.state)
         print(text, flush=True)
         failed += not ok
     return 1 if failed else 0

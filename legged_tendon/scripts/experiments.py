@@ -25,10 +25,13 @@ os.environ.setdefault("MUJOCO_GL", "disable")
 
 def main(argv: list[str] | None = None) -> int:
     import argparse
+    import ast
     from pathlib import Path
 
     import torch
 
+    from legged_tendon.envs.base.config import ConfigError, resolve
+    from legged_tendon.envs.registry import get_task
     from legged_tendon.rl.experiments import Budget, main_args, run_experiments, worker_from_args
     from legged_tendon.rl.jobs import UnitFailed, run_worker
     from legged_tendon.rl.results_report import write_report
@@ -54,7 +57,20 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--jobs must be >= 1, got {args.jobs}")
     if args.max_time_s is not None and not args.max_time_s > 0:
         ap.error(f"--max_time_s must be > 0 seconds, got {args.max_time_s}")
-    loop = {"close_loop": args.close_loop, "close_loop_iterations": args.close_loop_iterations,
+    env_over = {}
+    for item in args.set:
+        key, sep, raw = item.partition("=")
+        if not sep or not key.strip():
+            ap.error(f"--set {item!r}: expected <section>.<key>=VALUE")
+        try:
+            env_over[key.strip()] = ast.literal_eval(raw.strip())
+        except (ValueError, SyntaxError):
+            env_over[key.strip()] = raw.strip()
+    try:
+        resolve(get_task("biped_jump").env_cfg, env_over)
+    except ConfigError as exc:
+        ap.error(f"--set: {exc}")
+    loop = {"env_overrides": env_over, "close_loop": args.close_loop, "close_loop_iterations": args.close_loop_iterations,
             "close_loop_envs": args.close_loop_envs, "max_time_s": args.max_time_s}
     if args.smoke:
         b = Budget(iterations=2, num_envs=4, seeds=(1,), eval_envs=2, eval_seconds=2.0, device=device,

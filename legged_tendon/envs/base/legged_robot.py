@@ -274,7 +274,7 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         """Optionally compile (``sim.compile_post_physics``: torch.compile fuses the post-physics torch work
         into a few kernels) and capture (``sim.graph_post_physics``, CUDA) the post-physics step. Warm-up
         runs change nothing the caller can see: the state is restored afterwards."""
-        self.post_graph = None
+        self.post_graph, self._post_graph_parts = None, None
         want_graph = self.wp_device.is_cuda and bool(self.cfg.sim.graph_post_physics)
         if not (want_graph or self.cfg.sim.compile_post_physics):
             return
@@ -282,18 +282,32 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         if self.cfg.sim.compile_post_physics:
             self._compile_post()
         if want_graph:
-            stream = torch.cuda.current_stream()
             try:
-                for _ in range(2):  # warm-up on the capture stream
-                    self._post_physics()
-                graph = torch.cuda.CUDAGraph()
-                with torch.cuda.graph(graph, stream=stream):
-                    self._post_physics()
-                self.post_graph = graph
+                self._capture_post_graphs()
             except Exception as exc:  # pragma: no cover - CUDA only
                 print(f"[env] post-physics CUDA graph capture failed ({exc!r}); running it eagerly")
-                self.post_graph = None
+                self.post_graph, self._post_graph_parts = None, None
         self._restore(saved)
+
+    def _capture_post_graphs(self) -> None:
+        """One torch CUDA graph of the whole post-physics step, or (``sim.graph_warp_resets`` False) two
+        graphs around the Warp resets, which then run eagerly between them."""
+        stream = torch.cuda.current_stream()
+        for _ in range(2):  # warm-up on the capture stream
+            self._post_physics()
+        if self.cfg.sim.graph_warp_resets:
+            graph = torch.cuda.CUDAGraph()
+            with torch.cuda.graph(graph, stream=stream):
+                self._post_physics()
+            self.post_graph = graph
+            return
+        parts = []
+        for fn in (self._post_torch_fn, self._post_obs_fn):
+            g = torch.cuda.CUDAGraph()
+            with torch.cuda.graph(g, stream=stream):
+                fn()
+            parts.append(g)
+        self.post_graph, self._post_graph_parts = parts[0], tuple(parts)
 
     def _compile_post(self) -> None:
         """torch.compile the two torch-only parts of the post-physics step; falls back to eager (with one
@@ -361,7 +375,12 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         self.common_step_counter += 1
 
     def _step_post(self) -> None:
-        if self.post_graph is not None:
+        if self._post_graph_parts is not None:
+            a, b = self._post_graph_parts
+            a.replay()
+            self._reset_warp(self.reset_buf)
+            b.replay()
+        elif self.post_graph is not None:
             self.post_graph.replay()
         else:
             self._post_physics()

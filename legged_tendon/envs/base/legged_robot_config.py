@@ -125,6 +125,7 @@ class LeggedRobotCfg(BaseConfig):
         cone = "pyramidal"
         use_cuda_graph = True            # capture the physics substeps as a Warp graph (CUDA; CPU with MuJoCo)
         graph_post_physics = True        # capture state/reward/reset/obs torch work as a CUDA graph (CUDA)
+        graph_warp_resets = True         # include the Warp resets (solver, FK, chain) in that graph
         compile_post_physics = False     # torch.compile the post-physics torch work (fewer, fused kernels)
 
 
