@@ -59,6 +59,10 @@ p_exp() {
     --close_loop_iterations ${EXP_CL_ITERS:-150} --out "$ROOT/exp" $( [ "${COMPILE:-0}" = 1 ] && echo "--set sim.compile_post_physics=True") \
     ${EXP_ARGS:-}; echo "exp rc=$?"
 }
+p_wait_bg() {  # wait for the phases started with start_bg (e.g. before timing anything)
+  for f in "$ROOT"/bg_*.pid; do [ -f "$f" ] || continue; while kill -0 "$(cat "$f")" 2>/dev/null; do sleep 5; done; done
+  echo "background phases finished"
+}
 pack() {
   tar czf "$OUT/out.tgz" -C "$ROOT" out 2>/dev/null
   cat "$ROOT"/visit*.log 2>/dev/null | gzip -c > "$OUT/visit_log.gz"
