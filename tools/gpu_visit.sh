@@ -5,19 +5,19 @@
 #   bash tools/gpu_visit.sh pack             pack only
 # Phases (each writes $ROOT/out/<phase>.txt):
 #   info      card, driver, package versions
-#   check     optimised env.step vs eager from construction (graph; graph + torch.compile)
-#   profile   CUDA-event phase split + kernel table at 4096 and 16384 envs (eager-graph and compiled)
+#   check     which device arrays differ graph vs eager after 3 steps; graph (with / without the Warp
+#             resets inside) and torch.compile alone vs eager, from construction
+#   profile   CUDA-event phase split + kernel table at 4096 and 16384 envs (compiled; graph + eager torch)
 #   bench     benchmark_env (1024 4096 16384), benchmark_kernels, benchmark_replay
 #   ttj       time to a jumping policy (4096 envs), every 10th checkpoint evaluated
 #   exp       experiments: 3 tasks x 5 seeds, 4096 envs, close the loop (EXP_ARGS adds/overrides arguments)
-# Variables: ROOT (default /root/lt), COMPILE=1 adds torch.compile to bench/ttj, TTJ_S, EXP_ITERS, EXP_JOBS.
+# Variables: ROOT (default /root/lt), BENCH_ARGS (e.g. --graph), TTJ_S, EXP_ITERS, EXP_JOBS, EXP_CL_ITERS.
 set -u
 ROOT=${ROOT:-/root/lt}; mkdir -p "$ROOT/out"
 export PYTHONUNBUFFERED=1
 phase=${1:?phase}; shift || true
 t0=$(date +%s)
 el() { echo $(( $(date +%s) - t0 )); }
-comp() { [ "${COMPILE:-0}" = 1 ] && echo "--compile"; }
 
 p_info() {
   nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
@@ -35,29 +35,30 @@ p_check() {
   python legged_tendon/scripts/check_step.py --device cuda:0 --envs 1024 --steps 20; echo "graph rc=$?"
   python legged_tendon/scripts/check_step.py --device cuda:0 --envs 1024 --steps 20 --set sim.graph_warp_resets=False
   echo "graph without Warp resets rc=$?"
+  python legged_tendon/scripts/check_step.py --device cuda:0 --envs 4096 --steps 20 --compile --no_graph
+  echo "compile rc=$?"
 }
 p_profile() {
   python legged_tendon/scripts/profile_step.py --device cuda:0 --envs 4096 16384 --json "$ROOT/out/profile.json"
-  python legged_tendon/scripts/profile_step.py --device cuda:0 --envs 4096 16384 --compile \
-    --json "$ROOT/out/profile_compile.json"
+  python legged_tendon/scripts/profile_step.py --device cuda:0 --envs 4096 16384 --graph --compile off \
+    --json "$ROOT/out/profile_graph.json"
 }
 p_bench() {
   timeout ${BENCH_S:-420} python legged_tendon/scripts/benchmark_env.py --device cuda:0 --envs ${BENCH_ENVS:-4096 16384 1024} \
-    --steps ${BENCH_STEPS:-50} --ppo_iters ${BENCH_PPO:-2} $(comp) --json "$ROOT/out/bench_env.json"; echo "bench_env rc=$?"
+    --steps ${BENCH_STEPS:-50} --ppo_iters ${BENCH_PPO:-2} ${BENCH_ARGS:-} --json "$ROOT/out/bench_env.json"; echo "bench_env rc=$?"
   [ "${BENCH_ALL:-0}" = 1 ] || return 0
   timeout 60 python legged_tendon/scripts/benchmark_kernels.py --device cuda:0 --envs 4096 16384; echo "kernels rc=$?"
   timeout 120 python legged_tendon/scripts/benchmark_replay.py --device cuda:0; echo "replay rc=$?"
 }
 p_ttj() {
   python legged_tendon/scripts/benchmark_time_to_jump.py --device cuda:0 --num_envs 4096 --max_time_s ${TTJ_S:-100} \
-    --save_interval 10 --log_root "$ROOT/ttj" --eval_envs 32 --eval_seconds 6 $(comp) \
+    --save_interval 10 --log_root "$ROOT/ttj" --eval_envs 32 --eval_seconds 6 \
     --json "$ROOT/out/time_to_jump.json"; echo "ttj rc=$?"
 }
 p_exp() {
   python legged_tendon/scripts/experiments.py --device cuda:0 --num_envs 4096 --seeds 1 2 3 4 5 \
     --iterations ${EXP_ITERS:-200} --jobs ${EXP_JOBS:-5} --eval_envs 64 --eval_seconds 10 --close_loop \
-    --close_loop_iterations ${EXP_CL_ITERS:-150} --out "$ROOT/exp" $( [ "${COMPILE:-0}" = 1 ] && echo "--set sim.compile_post_physics=True") \
-    ${EXP_ARGS:-}; echo "exp rc=$?"
+    --close_loop_iterations ${EXP_CL_ITERS:-150} --out "$ROOT/exp" ${EXP_ARGS:-}; echo "exp rc=$?"
 }
 p_wait_bg() {  # wait for the phases started with start_bg (e.g. before timing anything)
   for f in "$ROOT"/bg_*.pid; do [ -f "$f" ] || continue; while kill -0 "$(cat "$f")" 2>/dev/null; do sleep 5; done; done

@@ -1,6 +1,7 @@
 """Throughput benchmark: raw Newton physics vs the full env.step, time split, memory, host syncs, PPO.
 
     python legged_tendon/scripts/benchmark_env.py --device cuda:0 --envs 1024 4096 16384
+    python legged_tendon/scripts/benchmark_env.py --device cuda:0 --envs 4096 --graph --compile off
     python legged_tendon/scripts/benchmark_env.py --device cpu --envs 16 64 --steps 20
 
 Prints one table (env steps/s of raw physics and of env.step with zero / random actions, their
@@ -84,8 +85,8 @@ def raw_physics_rate(env, steps: int) -> float:
     return sec
 
 
-def bench_size(task: str, n: int, device: str, steps: int, ppo_iters: int, compile_post: bool = False,
-               check_steps: int = 20) -> dict:
+def bench_size(task: str, n: int, device: str, steps: int, ppo_iters: int, compile_post: bool | str = "auto",
+               graph: bool = False, check_steps: int = 20) -> dict:
     import torch
     import warp as wp
 
@@ -95,7 +96,8 @@ def bench_size(task: str, n: int, device: str, steps: int, ppo_iters: int, compi
 
     mem0 = torch.cuda.memory_allocated() if device.startswith("cuda") else 0
     wp_mem0 = wp.get_mempool_used_mem_current(device) if device.startswith("cuda") else 0
-    over = {"env.num_envs": n, "domain_rand.push_robots": False, "sim.compile_post_physics": compile_post}
+    over = {"env.num_envs": n, "domain_rand.push_robots": False, "sim.compile_post_physics": compile_post,
+            "sim.graph_post_physics": graph}
     t0 = time.perf_counter()
     env, _ = make_env(task, over, device=device)
     build_s = time.perf_counter() - t0
@@ -194,9 +196,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=50, help="timed steps per measurement")
     ap.add_argument("--ppo_iters", type=int, default=2, help="timed PPO iterations (0 to skip)")
     ap.add_argument("--json", default=None, help="also write the rows as JSON here")
-    ap.add_argument("--compile", action="store_true", help="torch.compile the post-physics step")
+    ap.add_argument("--compile", choices=["auto", "on", "off"], default="auto",
+                    help="torch.compile the post-physics step (default auto: on CUDA)")
+    ap.add_argument("--graph", action="store_true", help="capture the post-physics step as a torch CUDA graph")
     ap.add_argument("--tol", type=float, default=None,
-                    help="allowed optimised-vs-eager max |obs diff| (default 1e-5; 1e-3 with --compile); beyond it "
+                    help="allowed optimised-vs-eager max |obs diff| (default 1e-5; 1e-3 when compiled); beyond it "
                          "the benchmark exits 1")
     args = ap.parse_args(argv)
     if any(n < 1 for n in args.envs) or args.steps < 1:
@@ -204,13 +208,14 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for n in args.envs:
         print(f"[bench] {args.task} envs={n} device={args.device} ...", file=sys.stderr, flush=True)
-        rows.append(bench_size(args.task, n, args.device, args.steps, args.ppo_iters, args.compile))
+        rows.append(bench_size(args.task, n, args.device, args.steps, args.ppo_iters,
+                               {"auto": "auto", "on": True, "off": False}[args.compile], args.graph))
         print(format_table(rows[-1:]), flush=True)  # each size as soon as it is measured
         if args.json:
             with open(args.json, "w") as f:
                 json.dump(rows, f, indent=2)
     print(format_table(rows))
-    tol = args.tol if args.tol is not None else (1e-3 if args.compile else 1e-5)
+    tol = args.tol if args.tol is not None else (1e-3 if any(r.get("compiled") for r in rows) else 1e-5)
     if bad := check_failures(rows, tol):
         print("[bench] FAILED: the optimised env.step differs from the eager step: " + "; ".join(bad), file=sys.stderr)
         return 1

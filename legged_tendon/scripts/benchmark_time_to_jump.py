@@ -80,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--eval_device", default=None, help="device of the evaluation (default: --device)")
     ap.add_argument("--apex", type=float, default=0.15, help="apex height gain criterion, m")
     ap.add_argument("--landing", type=float, default=0.95, help="landing success criterion (0-1)")
-    ap.add_argument("--compile", action="store_true", help="torch.compile the post-physics step of the training env")
+    ap.add_argument("--compile", action="store_true", help="force torch.compile of the training env's post-physics step (default: on CUDA)")
     ap.add_argument("--evaluate", default=None, help="evaluate this existing run folder instead of training")
     ap.add_argument("--json", default=None, help="write the table as JSON here (default <run>/time_to_jump.json)")
     args = ap.parse_args(argv)

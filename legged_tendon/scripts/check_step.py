@@ -2,7 +2,9 @@
 
     python legged_tendon/scripts/check_step.py --device cuda:0 --envs 1024 4096      # graph vs eager
     python legged_tendon/scripts/check_step.py --device cuda:0 --envs 4096 --compile # + torch.compile
-    python legged_tendon/scripts/check_step.py --device cpu --envs 8 --compile
+    python legged_tendon/scripts/check_step.py --device cuda:0 --envs 4096 --compile --no_graph
+    python legged_tendon/scripts/check_step.py --device cuda:0 --envs 256 --state 3   # which arrays differ
+    python legged_tendon/scripts/check_step.py --device cpu --envs 8 --compile --no_graph
 
 Builds the task twice from the same seed (optimised, and plain eager), steps both with the same random
 actions (episode counters set near the time limit so resets happen), prints the largest difference
@@ -20,7 +22,7 @@ os.environ.setdefault("MUJOCO_GL", "disable")
 
 
 def check(task: str, n: int, device: str, steps: int, compile_post: bool, tol: float, extra: dict | None = None,
-          state_steps: int = 0) -> tuple[bool, str]:
+          state_steps: int = 0, graph: bool = True) -> tuple[bool, str]:
     """(passed, report) for one env size. ``extra``: env overrides for both envs; ``state_steps`` > 0 also
     prints, after each of the first that many steps, every device array that differs (envs, chain,
     Newton state, solver data)."""
@@ -28,7 +30,7 @@ def check(task: str, n: int, device: str, steps: int, compile_post: bool, tol: f
     from legged_tendon.envs.registry import make_env
 
     base = {"env.num_envs": n, "domain_rand.push_robots": False, **(extra or {})}
-    fast, _ = make_env(task, {**base, "sim.graph_post_physics": True, "sim.compile_post_physics": compile_post},
+    fast, _ = make_env(task, {**base, "sim.graph_post_physics": graph, "sim.compile_post_physics": compile_post},
                        device=device)
     ref, _ = make_env(task, {**base, "sim.graph_post_physics": False, "sim.compile_post_physics": False},
                       device=device)
@@ -60,6 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--envs", type=int, nargs="+", default=[1024])
     ap.add_argument("--steps", type=int, default=20, help="compared steps (default 20)")
     ap.add_argument("--compile", action="store_true", help="also torch.compile the post-physics step")
+    ap.add_argument("--no_graph", action="store_true", help="check torch.compile alone (no CUDA graph)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="env config override for both envs (repeatable), e.g. sim.graph_warp_resets=False")
     ap.add_argument("--state", type=int, default=0, metavar="K",
@@ -85,7 +88,8 @@ def main(argv: list[str] | None = None) -> int:
             extra[key.strip()] = raw.strip()
     failed = 0
     for n in args.envs:
-        ok, text = check(args.task, n, args.device, args.steps, args.compile, tol, extra, args.state)
+        ok, text = check(args.task, n, args.device, args.steps, args.compile, tol, extra, args.state,
+                         graph=not args.no_graph)
         print(text, flush=True)
         failed += not ok
     return 1 if failed else 0

@@ -1,7 +1,7 @@
 """Where the time of one env.step goes: CUDA-event split of its phases and a kernel table.
 
     python legged_tendon/scripts/profile_step.py --device cuda:0 --envs 4096 16384
-    python legged_tendon/scripts/profile_step.py --device cuda:0 --envs 4096 --compile
+    python legged_tendon/scripts/profile_step.py --device cuda:0 --envs 4096 --graph --compile off
 
 1. Phase split: CUDA events (perf_counter + synchronisation on the CPU) between the phases that
    ``env.step`` runs (``env.step_phases``: pre-physics, physics graph, post-physics, output copies).
@@ -100,13 +100,14 @@ def kernel_table(env, steps: int) -> tuple[dict[str, float], dict[str, int], lis
     return dict(by_kind), {k: v // steps for k, v in count_kind.items()}, top
 
 
-def profile_size(task: str, n: int, device: str, steps: int, compile_post: bool) -> dict:
+def profile_size(task: str, n: int, device: str, steps: int, compile_post: bool | str, graph: bool = False) -> dict:
     import torch
 
     from legged_tendon.envs.registry import make_env
 
     env, _ = make_env(task, {"env.num_envs": n, "domain_rand.push_robots": False,
-                             "sim.compile_post_physics": compile_post}, device=device)
+                             "sim.compile_post_physics": compile_post, "sim.graph_post_physics": graph},
+                      device=device)
     a = 0.5 * torch.randn(n, env.num_actions, device=device)
     for _ in range(10):  # warm-up
         env.step(a)
@@ -153,14 +154,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--device", default="cuda:0")
     ap.add_argument("--envs", type=int, nargs="+", default=[4096])
     ap.add_argument("--steps", type=int, default=50, help="timed steps (default 50)")
-    ap.add_argument("--compile", action="store_true", help="torch.compile the post-physics step")
+    ap.add_argument("--compile", choices=["auto", "on", "off"], default="auto",
+                    help="torch.compile the post-physics step (default auto: on CUDA)")
+    ap.add_argument("--graph", action="store_true", help="capture the post-physics step as a torch CUDA graph")
     ap.add_argument("--json", default=None, help="also write the results as JSON here")
     args = ap.parse_args(argv)
     if any(n < 1 for n in args.envs) or args.steps < 1:
         ap.error("--envs and --steps must be >= 1")
     rows = []
     for n in args.envs:
-        rows.append(profile_size(args.task, n, args.device, args.steps, args.compile))
+        rows.append(profile_size(args.task, n, args.device, args.steps,
+                                 {"auto": "auto", "on": True, "off": False}[args.compile], args.graph))
         print(format_report(rows[-1]), flush=True)
         if args.json:
             with open(args.json, "w") as f:

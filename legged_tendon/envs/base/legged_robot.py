@@ -276,10 +276,14 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         runs change nothing the caller can see: the state is restored afterwards."""
         self.post_graph, self._post_graph_parts = None, None
         want_graph = self.wp_device.is_cuda and bool(self.cfg.sim.graph_post_physics)
-        if not (want_graph or self.cfg.sim.compile_post_physics):
+        comp = self.cfg.sim.compile_post_physics
+        if comp not in (True, False, "auto"):
+            raise ConfigError(f"sim.compile_post_physics: expected True, False or 'auto', got {comp!r}")
+        want_compile = comp is True or (comp == "auto" and self.wp_device.is_cuda)
+        if not (want_graph or want_compile):
             return
         saved = self._snapshot()
-        if self.cfg.sim.compile_post_physics:
+        if want_compile:
             self._compile_post()
         if want_graph:
             try:

@@ -124,9 +124,11 @@ class LeggedRobotCfg(BaseConfig):
         nconmax = 40
         cone = "pyramidal"
         use_cuda_graph = True            # capture the physics substeps as a Warp graph (CUDA; CPU with MuJoCo)
-        graph_post_physics = True        # capture state/reward/reset/obs torch work as a CUDA graph (CUDA)
+        compile_post_physics = "auto"    # torch.compile the post-physics torch work into fused kernels:
+                                         # True / False / "auto" (on CUDA devices)
+        graph_post_physics = False       # also capture it as a torch CUDA graph (CUDA). Off: on an H200 the
+                                         # graph path differed from the eager path (scripts/check_step.py)
         graph_warp_resets = True         # include the Warp resets (solver, FK, chain) in that graph
-        compile_post_physics = False     # torch.compile the post-physics torch work (fewer, fused kernels)
 
 
 class LeggedRobotCfgPPO(BaseConfig):
