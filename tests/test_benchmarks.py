@@ -38,7 +38,7 @@ def test_benchmark_env_rejects_bad_sizes(capsys):
 def test_benchmark_kernels_cpu(capsys):
     assert benchmark_kernels.main(["--device", "cpu", "--envs", "8", "--repeats", "1", "--min-block", "0.005"]) == 0
     text = capsys.readouterr().out
-    for name in ("clip_and_penalty", "bound_metrics", "ActuatorChain.step"):
+    for name in ("clip_and_penalty", "bound_metrics", "WarpChain.step"):
         assert name in text, name
 
 

@@ -23,9 +23,9 @@ import torch
 
 from legged_tendon.measurements import Log, make_meta, read_log
 from legged_tendon.rl import experiments
-from legged_tendon.rl.closed_loop import INVALID, LoopConfig, action_delay, close_loop, plant_log
-from legged_tendon.rl.experiments import PLANT, REPORT_METRICS, Budget
-from legged_tendon.rl.results_report import write_report
+from legged_tendon.studies.closed_loop import INVALID, LoopConfig, action_delay, close_loop, plant_log
+from legged_tendon.studies.experiments import PLANT, REPORT_METRICS, Budget
+from legged_tendon.studies.results_report import write_report
 
 D = 10
 
@@ -204,8 +204,8 @@ def test_budget_loop_config_defaults_to_the_training_budget():
 
 def test_parameters_at_a_bound_are_not_simulated():
     from legged_tendon.measurements import BIPED_JOINT_NAMES
-    from legged_tendon.rl.closed_loop import trusted_instances
-    from legged_tendon.sysid.effects import EffectInstance, get_effect
+    from legged_tendon.studies.closed_loop import trusted_instances
+    from legged_tendon.actuator.effects import EffectInstance, get_effect
     from legged_tendon.sysid.refit import FitResult, ParamEstimate
 
     names = list(BIPED_JOINT_NAMES)

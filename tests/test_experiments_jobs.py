@@ -8,7 +8,7 @@ import random
 
 import pytest
 
-from legged_tendon.rl.experiments import (
+from legged_tendon.studies.experiments import (
     TASKS,
     Budget,
     UnitResult,
@@ -17,8 +17,8 @@ from legged_tendon.rl.experiments import (
     merge_units,
     worker_from_args,
 )
-from legged_tendon.rl.jobs import UnitFailed, part_path, read_part, run_parallel, worker_argv, write_part
-from legged_tendon.rl.results_report import training_table
+from legged_tendon.studies.jobs import UnitFailed, part_path, read_part, run_parallel, worker_argv, write_part
+from legged_tendon.studies.results_report import training_table
 from legged_tendon.scripts.experiments import main
 
 SEEDS = (3, 7)

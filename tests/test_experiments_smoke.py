@@ -5,8 +5,8 @@ import json
 
 import pytest
 
-from legged_tendon.rl.experiments import PLANT, REPORT_METRICS, TASKS, Budget, run_experiments
-from legged_tendon.rl.results_report import summary, write_report
+from legged_tendon.studies.experiments import PLANT, REPORT_METRICS, TASKS, Budget, run_experiments
+from legged_tendon.studies.results_report import summary, write_report
 
 pytestmark = pytest.mark.slow
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from legged_tendon.rl import results_report as rr
-from legged_tendon.rl.experiments import REPORT_METRICS, TASKS
+from legged_tendon.studies.experiments import REPORT_METRICS, TASKS
 
 
 def _results(apex: dict[str, list[float]]) -> dict:

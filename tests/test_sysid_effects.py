@@ -9,8 +9,8 @@ import pytest
 from legged_tendon.kernels import transmission_ref as tr
 from legged_tendon.sysid.bound import controller_bound
 from legged_tendon.sysid.chain import ChainInputs, run_chain
-from legged_tendon.sysid.effects import EffectInstance, effect_names, get_effect
-from legged_tendon.sysid.effects.base import SIGN_VELOCITY
+from legged_tendon.actuator.effects import EffectInstance, effect_names, get_effect
+from legged_tendon.actuator.effects.base import SIGN_VELOCITY
 
 T = 300
 DT = 0.002

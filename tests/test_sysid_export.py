@@ -8,9 +8,10 @@ import pytest
 
 from legged_tendon.assets.actuator_params import ActuatorParamsError, load_actuator_params
 from legged_tendon.assets.robot_params import load_robot_params
-from legged_tendon.sysid.effects import EffectError, EffectInstance, get_effect
+from legged_tendon.actuator.effects import EffectError, EffectInstance, get_effect
 from legged_tendon.sysid.excitation import ExcitationConfig
-from legged_tendon.sysid.export import ExportError, dr_ranges, export_params, instances_from_params, write_dr_ranges
+from legged_tendon.actuator.spec import effects_from_params
+from legged_tendon.sysid.export import ExportError, dr_ranges, export_params, write_dr_ranges
 from legged_tendon.sysid.generate import GeneratorConfig, HiddenEffect, generate
 from legged_tendon.sysid.refit import ParamEstimate
 from legged_tendon.sysid.replay import ActuatorBackend
@@ -46,7 +47,7 @@ def test_export_writes_a_loadable_copy_with_provenance(params, fitted, tmp_path)
     np.testing.assert_array_equal(loaded.coupling_block, params.coupling_block)
     assert loaded.K == params.K
     # the exported file replays to the fitted model's prediction
-    inst = instances_from_params(loaded, NAMES)
+    inst = effects_from_params(loaded, NAMES)
     again = ActuatorBackend(loaded, inst).model(log).outputs()
     want = model.with_instances(fit.instances).outputs()
     for ch in want:
@@ -120,7 +121,7 @@ def _file(tmp_path, params, extra: str):
 
 def test_loader_accepts_effects_and_instances_are_built(params, tmp_path):
     loaded = load_actuator_params(_file(tmp_path, params, EFFECTS_OK))
-    (inst,) = instances_from_params(loaded, NAMES)
+    (inst,) = effects_from_params(loaded, NAMES)
     assert inst.name == "coulomb_viscous" and inst.joint == 3
     assert inst.theta.tolist() == [1.5, 0.2]
 
@@ -154,4 +155,4 @@ def test_loader_rejects_effects_that_are_not_tables(params, tmp_path):
 def test_effects_are_checked_against_the_registry(params, tmp_path, text, msg):
     loaded = load_actuator_params(_file(tmp_path, params, text))
     with pytest.raises(EffectError, match=msg):
-        instances_from_params(loaded, NAMES)
+        effects_from_params(loaded, NAMES)

@@ -11,7 +11,7 @@ import pytest
 from legged_tendon.assets.robot_params import load_robot_params
 from legged_tendon.kernels.transmission_ref import joint_to_motor_pos
 from legged_tendon.measurements import BIPED_JOINT_NAMES, Log, LogError, read_log, validate_log, write_log
-from legged_tendon.sysid.effects import EffectError, get_effect
+from legged_tendon.actuator.effects import EffectError, get_effect
 from legged_tendon.sysid.excitation import ExcitationConfig, default_pose, joint_ranges
 from legged_tendon.sysid.generate import GeneratorConfig, HiddenEffect, generate
 from legged_tendon.sysid.sensors import SensorConfig

@@ -16,7 +16,7 @@ import pytest
 
 from legged_tendon.assets.robot_params import load_robot_params
 from legged_tendon.sysid.diagnose import affected_columns, diagnose
-from legged_tendon.sysid.effects import BUILTIN, get_effect
+from legged_tendon.actuator.effects import BUILTIN, get_effect
 from legged_tendon.sysid.excitation import ExcitationConfig
 from legged_tendon.sysid.generate import GeneratorConfig, HiddenEffect, generate
 from legged_tendon.sysid.model import usable_columns

@@ -17,14 +17,14 @@ import warp as wp
 
 from legged_tendon.measurements import Log, LogError
 from legged_tendon.sysid.compare import compare, compare_prediction
-from legged_tendon.sysid.newton_backend import (
+from legged_tendon.sysid.newton.backend import (
     NewtonBackend,
     ShootingConfig,
     compare_whole_robot,
     evaluate_candidates,
     quat_to_rpy,
 )
-from legged_tendon.sysid.newton_candidates import candidate_grid, normalise_candidate
+from legged_tendon.sysid.newton.candidates import candidate_grid, normalise_candidate
 from legged_tendon.sysid.phases import PHASES
 
 pytestmark = pytest.mark.slow
@@ -39,7 +39,7 @@ TRUE = 2
 
 @pytest.fixture(scope="module")
 def log(device) -> Log:
-    from legged_tendon.sysid.newton_logs import record_crouch_log
+    from legged_tendon.sysid.newton.logs import record_crouch_log
 
     lg = record_crouch_log(seconds=SECONDS, strength=TRUE_STRENGTH, device=device)
     assert lg.num_samples == 150 and lg.rate_hz == RATE
@@ -176,7 +176,7 @@ def test_candidate_grid_and_defaults(params):
 
 
 def test_friction_kernel_matches_reference(device, rng):
-    from legged_tendon.sysid.newton_shooting import joint_friction_kernel
+    from legged_tendon.sysid.newton.shooting import joint_friction_kernel
 
     n, d = 64, 10
     tau, qd = rng.normal(0, 20, (n, d)), rng.normal(0, 0.2, (n, d))

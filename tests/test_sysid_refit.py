@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from legged_tendon.assets.robot_params import load_robot_params
-from legged_tendon.sysid.effects import EffectInstance, get_effect
+from legged_tendon.actuator.effects import EffectInstance, get_effect
 from legged_tendon.sysid.excitation import ExcitationConfig
 from legged_tendon.sysid.generate import GeneratorConfig, HiddenEffect, generate
 from legged_tendon.sysid.refit import newey_west, refit

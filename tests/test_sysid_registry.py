@@ -7,7 +7,7 @@ import pytest
 
 from legged_tendon.assets.robot_params import load_robot_params
 from legged_tendon.sysid.diagnose import diagnose
-from legged_tendon.sysid.effects import (
+from legged_tendon.actuator.effects import (
     Effect,
     EffectError,
     Param,

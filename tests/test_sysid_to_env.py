@@ -24,8 +24,8 @@ from legged_tendon.kernels.plant_effects_ref import SIGN_VELOCITY, plant_torque
 from legged_tendon.measurements import BIPED_JOINT_NAMES
 from legged_tendon.sysid.bound import controller_bound
 from legged_tendon.sysid.chain import ChainInputs, run_chain
-from legged_tendon.sysid.effects import EffectInstance, get_effect
-from legged_tendon.sysid.effects.base import SIGN_VELOCITY as LIBRARY_SIGN_VELOCITY
+from legged_tendon.actuator.effects import EffectInstance, get_effect
+from legged_tendon.actuator.effects.base import SIGN_VELOCITY as LIBRARY_SIGN_VELOCITY
 from legged_tendon.sysid.export import export_params
 from legged_tendon.sysid.to_env import fitted_to_overrides, plant_to_effects
 
@@ -231,7 +231,7 @@ def scripted():
 
 
 def _log(scripted, sensors):
-    from legged_tendon.rl.closed_loop import plant_log
+    from legged_tendon.studies.closed_loop import plant_log
 
     ro, i = scripted
     return plant_log(ro, i["params"], i["names"], i["substep_dt"], [0, 1], robot=i["robot"], elastic=i["elastic"],
@@ -239,7 +239,7 @@ def _log(scripted, sensors):
 
 
 def test_rollout_log_is_replayed_exactly_by_the_plant_effects(scripted):
-    from legged_tendon.rl.closed_loop import INVALID, replay_data
+    from legged_tendon.studies.closed_loop import INVALID, replay_data
     from legged_tendon.sysid.model import Model
 
     ro, i = scripted
@@ -271,7 +271,7 @@ def test_identification_recovers_the_plant(scripted):
     """Tolerances: tendon stiffness s within 0.02, dead zone within 0.1 N*m, Coulomb friction within
     0.3 N*m, viscous friction within 0.25 N*m*s/rad; at least 90 % of the parameters inside their
     95 % intervals; no effect the plant does not have; the action delay exact."""
-    from legged_tendon.rl.closed_loop import action_delay, compare_with_truth, identify, replay_data
+    from legged_tendon.studies.closed_loop import action_delay, compare_with_truth, identify, replay_data
     from legged_tendon.sysid.sensors import SensorConfig
 
     _, i = scripted

@@ -18,9 +18,7 @@ from typing import Any
 
 import numpy as np
 
-BOUND_MODES = ("paper", "power_conserving", "dc_motor", "static")
-BOX_MAPPINGS = ("abs", "inscribed")
-DELTA_SIGNS = ("abs", "signed")
+from legged_tendon.actuator.modes import BOUND_MODES, BOX_MAPPINGS, DELTA_SIGNS
 
 # section -> key -> (kind, expected length or None)
 _SCHEMA: dict[str, dict[str, tuple[str, int | None]]] = {
@@ -290,9 +288,9 @@ def _unpack(doc: dict, where: str) -> tuple[dict[str, dict[str, Any]], dict[str,
     return values, sources
 
 
-def load_actuator_params(path: str | Path) -> ActuatorParams:
-    """Read and validate an ``actuators.toml``; raises ActuatorParamsError with a one-line reason."""
-    path = Path(path)
+def _read_doc(path: Path, seen: tuple[Path, ...] = ()) -> dict:
+    """The TOML document of ``path`` with its ``base = "<file>"`` chain merged in: the base's sections, this
+    file's entries on top (key by key), the base's ``[[effects]]`` followed by this file's."""
     try:
         with path.open("rb") as f:
             doc = tomllib.load(f)
@@ -300,6 +298,30 @@ def load_actuator_params(path: str | Path) -> ActuatorParams:
         raise ActuatorParamsError(f"{path}: file not found") from None
     except tomllib.TOMLDecodeError as exc:
         raise ActuatorParamsError(f"{path}: not valid TOML ({exc})") from None
+    if "base" not in doc:
+        return doc
+    base = doc.pop("base")
+    if not isinstance(base, str) or not base:
+        raise ActuatorParamsError(f"{path}: 'base' must name another actuator file, got {base!r}")
+    base_path = (path.parent / base).resolve()
+    if base_path in seen or base_path == path.resolve() or len(seen) > 8:
+        raise ActuatorParamsError(f"{path}: 'base' files form a cycle ({base_path})")
+    merged = _read_doc(base_path, seen + (path.resolve(),))
+    for key, val in doc.items():
+        if key == "effects":
+            merged["effects"] = list(merged.get("effects", [])) + list(val) if isinstance(val, list) else val
+        elif isinstance(val, dict) and isinstance(merged.get(key), dict):
+            merged[key] = {**merged[key], **val}
+        else:
+            merged[key] = val
+    return merged
+
+
+def load_actuator_params(path: str | Path) -> ActuatorParams:
+    """Read and validate an ``actuators.toml`` (with its ``base`` file, if it names one); raises
+    ActuatorParamsError with a one-line reason."""
+    path = Path(path)
+    doc = _read_doc(path)
     v, sources = _unpack(doc, str(path))
     lr = v["error_model"]["lambda_range"]
     return ActuatorParams(

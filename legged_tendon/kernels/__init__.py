@@ -1,4 +1,4 @@
-"""The actuator chain as Warp kernels, each beside its NumPy reference (``*_ref`` modules).
+"""Warp building blocks of the actuator chain, each beside its NumPy reference (``*_ref`` modules).
 
 Public API:
     Transmission            motor <-> joint torques / positions / velocities (A = diag(k) J_m2j)
@@ -7,13 +7,12 @@ Public API:
     motor_torque_bound      joint bound box -> motor-space bound (abs or inscribed)
     clip_and_penalty        clip the motor command, soft-limit penalty per env
     bound_metrics           over-the-bound flag and instantaneous joint power
-    ActuatorChain           all of the above fused in one launch (used inside env.step)
+
+The fused chain that uses them inside env.step is ``legged_tendon.actuator.warp_chain.WarpChain``.
 """
 
-from legged_tendon.kernels.chain import ActuatorChain, ChainConfig
 from legged_tendon.kernels.error_model import ErrorModel
 from legged_tendon.kernels.torque_bound import bound_metrics, clip_and_penalty, joint_torque_bound, motor_torque_bound
 from legged_tendon.kernels.transmission import Transmission
 
-__all__ = ["ActuatorChain", "ChainConfig", "ErrorModel", "Transmission", "bound_metrics", "clip_and_penalty",
-           "joint_torque_bound", "motor_torque_bound"]
+__all__ = ["ErrorModel", "Transmission", "bound_metrics", "clip_and_penalty", "joint_torque_bound", "motor_torque_bound"]

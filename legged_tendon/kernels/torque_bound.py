@@ -10,9 +10,9 @@ from typing import Any
 
 import warp as wp
 
+from legged_tendon.actuator.modes import BOUND_MODE_IDS, MAPPING_IDS
 from legged_tendon.kernels._arrays import as_warp, out_or_new
 from legged_tendon.kernels.funcs import joint_bound, motor_bound
-from legged_tendon.kernels.torque_bound_ref import BOUND_MODE_IDS, MAPPING_IDS
 from legged_tendon.kernels.transmission import Transmission
 
 

@@ -19,9 +19,6 @@ import numpy as np
 
 from legged_tendon.kernels.transmission_ref import leg_stack
 
-BOUND_MODE_IDS = {"paper": 0, "power_conserving": 1, "dc_motor": 2, "static": 3}
-MAPPING_IDS = {"abs": 0, "inscribed": 1}
-
 
 def joint_torque_bound(qd: np.ndarray, dtau: np.ndarray, k: np.ndarray, p_limit: np.ndarray,
                        peak: np.ndarray, w_max: np.ndarray, eps: np.ndarray | float, mode: str,

@@ -18,7 +18,7 @@ from legged_tendon.rl.runs import find_checkpoint, find_run, write_json_atomic
 
 def eval_overrides(num_envs: int, nominal: bool) -> dict:
     """Evaluation settings: no observation noise, no pushes; ``nominal`` also disables model randomisation."""
-    o = {"env.num_envs": num_envs, "noise.add_noise": False, "domain_rand.push_robots": False}
+    o = {"env.num_envs": num_envs, "observations.add_noise": False, "domain_rand.push_robots": False}
     if nominal:
         for k in ("randomize_friction", "randomize_base_mass", "randomize_motor_strength", "randomize_lambda",
                   "randomize_stiffness", "randomize_epsilon"):

@@ -1,11 +1,13 @@
-"""Training entry point as a function (scripts/train.py is a thin wrapper)."""
+"""The one training entry point, ``train_task`` (scripts/train.py, the experiments and the closed loop call it)."""
 
 from __future__ import annotations
 
-import argparse
+import os
 import random
 import time
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -14,7 +16,7 @@ from legged_tendon.envs.base.config import resolve
 from legged_tendon.envs.base.legged_robot_config import runner_dict
 from legged_tendon.envs.registry import get_task
 from legged_tendon.rl.runner import Runner, save_configs
-from legged_tendon.rl.runs import find_checkpoint, find_run, new_run_dir
+from legged_tendon.rl.runs import new_run_dir
 
 
 def seed_everything(seed: int) -> None:
@@ -23,69 +25,78 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-def distributed_rank(args: argparse.Namespace) -> tuple[int, int, int]:
-    """(global rank, local rank, world size) from torchrun's variables when --distributed is set."""
-    if not getattr(args, "distributed", False):
+def distributed_rank(distributed: bool) -> tuple[int, int, int]:
+    """(global rank, local rank, world size) from torchrun's variables when ``distributed``."""
+    if not distributed:
         return 0, 0, 1
-    import os
-
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world < 2:
         raise SystemExit("--distributed: start with torchrun --nproc_per_node=N (WORLD_SIZE is not > 1)")
     return int(os.environ.get("RANK", "0")), int(os.environ.get("LOCAL_RANK", "0")), world
 
 
-def build(args: argparse.Namespace, log_root: Path | None = None):
-    """Resolve configs, build the env and the runner; returns (runner, env, run_dir, iterations).
+def train_task(task: str, *, device: str, num_envs: int | None = None, seed: int | None = None,
+               iterations: int | None = None, env_overrides: Mapping[str, Any] | None = None,
+               train_overrides: Mapping[str, Any] | None = None, log_root: Path | None = None,
+               run_name: str | None = None, experiment_name: str | None = None, resume_from: Path | None = None,
+               max_time_s: float | None = None, distributed: bool = False, record: Mapping[str, Any] | None = None,
+               progress: Any = print) -> Path:
+    """Train ``task`` and return its run folder (None on the non-zero ranks of a distributed run).
 
-    With ``args.distributed`` (under torchrun) each rank builds its own worlds on cuda:<LOCAL_RANK>
-    (or the CPU with ``--device cpu``, gloo backend), seeds are offset by the rank, and only rank 0
-    creates the run folder, logs and saves (``run_dir`` is None on the other ranks)."""
-    rank, local_rank, world = distributed_rank(args)
-    if world > 1 and args.device.startswith("cuda"):
-        args.device = f"cuda:{local_rank}"
-    task = get_task(args.task)
-    env_over = dict(getattr(args, "env_overrides", {}) or {})
-    if args.num_envs:
-        env_over["env.num_envs"] = args.num_envs
-    env_cfg = resolve(task.env_cfg, env_over)
-    train_over = dict(getattr(args, "train_overrides", {}) or {})
-    if args.seed is not None:
-        train_over["seed"] = args.seed
-    if args.max_iterations is not None:
-        train_over["runner.max_iterations"] = args.max_iterations
-    if args.run_name:
-        train_over["runner.run_name"] = args.run_name
-    if args.experiment_name:
-        train_over["runner.experiment_name"] = args.experiment_name
-    train_cfg = resolve(task.train_cfg, train_over)
-    seed = int(train_cfg.seed) + rank
-    seed_everything(seed)
-    resume_ckpt = None
-    if args.resume:
-        resume_ckpt = find_checkpoint(find_run(train_cfg.runner.experiment_name, args.load_run, log_root),
-                                      args.checkpoint)
-    env = task.env_class(env_cfg, device=args.device, seed=seed)
+    Args:
+        task: registered task name.
+        device: "cpu" or "cuda[:N]" (under torchrun each rank uses cuda:<LOCAL_RANK>).
+        num_envs, seed, iterations: override the configs' env count, seed and ``runner.max_iterations``.
+        env_overrides, train_overrides: dotted-key config overrides (checked against the config classes).
+        log_root: folder holding ``<experiment>/<run>`` (default: the repository's logs/).
+        run_name, experiment_name: run folder suffix and experiment folder.
+        resume_from: a checkpoint to start from (weights, optimizer and iteration counter); ``iterations``
+            more iterations are then run.
+        max_time_s: wall-clock budget of the learning loop, s.
+        distributed: data-parallel over torchrun ranks.
+        record: extra entries for the run's args.json (e.g. the command line).
+        progress: callable(str) for one-line status messages.
+    """
+    t0 = time.time()
+    rank, local_rank, world = distributed_rank(distributed)
+    if world > 1 and device.startswith("cuda"):
+        device = f"cuda:{local_rank}"
+    t = get_task(task)
+    env_over = dict(env_overrides or {})
+    if num_envs is not None:
+        env_over["env.num_envs"] = int(num_envs)
+    env_cfg = resolve(t.env_cfg, env_over)
+    train_over = dict(train_overrides or {})
+    if seed is not None:
+        train_over["seed"] = int(seed)
+    if iterations is not None:
+        train_over["runner.max_iterations"] = int(iterations)
+    if run_name:
+        train_over["runner.run_name"] = run_name
+    if experiment_name:
+        train_over["runner.experiment_name"] = experiment_name
+    train_cfg = resolve(t.train_cfg, train_over)
+    run_seed = int(train_cfg.seed) + rank
+    seed_everything(run_seed)
+    env = t.env_class(env_cfg, device=device, seed=run_seed)
     runner_cfg = runner_dict(train_cfg)
-    runner_cfg["seed"] = seed
+    runner_cfg["seed"] = run_seed
     run_dir = None
     if rank == 0:
         run_dir = new_run_dir(train_cfg.runner.experiment_name, train_cfg.runner.run_name, log_root)
-        save_configs(run_dir, args.task, env_cfg, runner_cfg, {**vars(args), "world_size": world})
-    runner = Runner(env, runner_cfg, str(run_dir) if run_dir else None, device=args.device)
-    if resume_ckpt is not None:
-        print(f"[train] resuming from {resume_ckpt}")
-        runner.load(str(resume_ckpt))
-    return runner, env, run_dir, int(train_cfg.runner.max_iterations)
-
-
-def train(args: argparse.Namespace, log_root: Path | None = None) -> Path:
-    """Train a task; returns the run folder."""
-    t0 = time.time()
-    runner, env, run_dir, iters = build(args, log_root)
-    print(f"[train] task={args.task} envs={env.num_envs} device={args.device} iterations={iters} -> {run_dir}")
-    runner.learn(iters, init_at_random_ep_len=True, max_time_s=getattr(args, "max_time_s", None))
-    print(f"[train] done in {time.time() - t0:.1f} s; checkpoints in {run_dir}")
+        save_configs(run_dir, task, env_cfg, runner_cfg,
+                     {"task": task, "device": device, "num_envs": env.num_envs, "seed": run_seed,
+                      "iterations": int(train_cfg.runner.max_iterations), "env_overrides": env_over,
+                      "train_overrides": train_over, "resume_from": str(resume_from) if resume_from else None,
+                      "max_time_s": max_time_s, "world_size": world, **dict(record or {})})
+    runner = Runner(env, runner_cfg, str(run_dir) if run_dir else None, device=device)
+    if resume_from is not None:
+        progress(f"[train] resuming from {resume_from}")
+        runner.load(str(resume_from), map_location=device)
+    iters = int(train_cfg.runner.max_iterations)
+    progress(f"[train] task={task} envs={env.num_envs} device={device} iterations={iters} -> {run_dir}")
+    runner.learn(iters, init_at_random_ep_len=True, max_time_s=max_time_s)
+    progress(f"[train] done in {time.time() - t0:.1f} s; checkpoints in {run_dir}")
     if getattr(runner, "is_distributed", False):
         import torch.distributed as dist
 

@@ -68,7 +68,7 @@ def raw_physics_rate(env, steps: int) -> float:
     from legged_tendon.sim.world import RobotWorlds
 
     w = env.worlds
-    raw = RobotWorlds(env.mjcf_path, env.num_envs, env.default_dof_pos_np, env.base_init_height, w.settings,
+    raw = RobotWorlds(env.setup.mjcf_path, env.num_envs, env.setup.default_q, env.base_init_height, w.settings,
                       env.wp_device, tuple(env.cfg.asset.foot_bodies), builtin_pd=(300.0, 6.0))
     for _ in range(10):  # settle on the ground, compile
         raw.step(None)
@@ -126,7 +126,7 @@ def bench_size(task: str, n: int, device: str, steps: int, ppo_iters: int, compi
         r["chain_s"] = by_kind.get("actuator chain", 0.0)
     else:
         ch = env.chain
-        r["chain_s"] = _rate(lambda: ch.step(w.q, w.qd, env.chain_actions_wp, w.joint_f), env, steps) * \
+        r["chain_s"] = _rate(lambda: ch.step(w.q, w.qd, ch.delayed_actions, w.joint_f), env, steps) * \
             env.cfg.control.decimation
     r["host_syncs_per_step"] = count_host_syncs(env, zeros)
     if device.startswith("cuda"):

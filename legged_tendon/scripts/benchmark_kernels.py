@@ -3,7 +3,7 @@
     python legged_tendon/scripts/benchmark_kernels.py --device cpu --envs 4096 16384
     python legged_tendon/scripts/benchmark_kernels.py --device cuda:0 --envs 4096 16384
 
-Every public kernel of ``legged_tendon.kernels`` (the stage kernels and the fused ``ActuatorChain.step``)
+Every public kernel of ``legged_tendon.kernels`` (the stage kernels and the fused ``WarpChain.step``)
 is called with preallocated inputs and outputs (the allocation-free form used inside ``env.step``).
 Each timing: one warm-up call (compiles the module), then ``--repeats`` blocks of back-to-back calls,
 each block ending with ``wp.synchronize_device``; the table shows the median block time per call in
@@ -43,10 +43,10 @@ def cpu_name() -> str:
 def make_calls(num_envs: int, device: str, seed: int = 0) -> dict[str, Callable[[], Any]]:
     """Name -> zero-argument callable running one kernel on preallocated random (N, D) arrays."""
     from legged_tendon import ROBOTS_DIR
+    from legged_tendon.actuator.spec import ActuatorSpec, ChainUse
+    from legged_tendon.actuator.warp_chain import WarpChain
     from legged_tendon.assets.actuator_params import load_actuator_params
     from legged_tendon.kernels import (
-        ActuatorChain,
-        ChainConfig,
         ErrorModel,
         Transmission,
         bound_metrics,
@@ -78,7 +78,10 @@ def make_calls(num_envs: int, device: str, seed: int = 0) -> dict[str, Callable[
     em_out = {name: out() for name in ("e1", "e2", "dtau_e", "dtau")}
     pen = out((num_envs,))
     default_q = (-0.4, 0.0, 0.0, 0.8, -0.4)
-    chain = ActuatorChain(params, ChainConfig(control_type="P", default_q=default_q), num_envs, NUM_LEGS, device)
+    chain = WarpChain(ActuatorSpec.build(params, ChainUse(control_type="P", default_q=default_q)), num_envs, device)
+    plant = load_actuator_params(ROBOTS_DIR / "tendon_biped" / "plant_hidden_effects.toml")
+    plant_chain = WarpChain(ActuatorSpec.build(plant, ChainUse(control_type="P", default_q=default_q)), num_envs,
+                            device)
     actions, joint_f = arr(-1.0, 1.0), out()
     return {
         "Transmission.motor_to_joint_torque": lambda: tr.motor_to_joint_torque(tau, out=y),
@@ -91,7 +94,8 @@ def make_calls(num_envs: int, device: str, seed: int = 0) -> dict[str, Callable[
         "motor_torque_bound (abs)": lambda: motor_torque_bound(b, tr, peak, "abs", out=y),
         "clip_and_penalty": lambda: clip_and_penalty(tau, b, 0.95, clipped=y, penalty=pen),
         "bound_metrics": lambda: bound_metrics(tau, qd, b, over=y, power=y2),
-        "ActuatorChain.step (fused, P)": lambda: chain.step(q, qd, actions, joint_f),
+        "WarpChain.step (fused, P)": lambda: chain.step(q, qd, actions, joint_f),
+        "WarpChain.step (P, plant: 34 effects)": lambda: plant_chain.step(q, qd, actions, joint_f),
     }
 
 

@@ -6,11 +6,11 @@
 One simulated log (the biped's scripted crouch, ``sysid.newton_logs.record_crouch_log``, 50 Hz, motor
 strength 0.9; or ``--log``) is replayed for C candidates by four methods, all in this run:
 
-    numpy_ref      the actuator chain's NumPy reference (``kernels.chain_ref.actuator_chain_ref``), one
+    numpy_ref      the actuator chain's NumPy backend (``actuator.numpy_chain.chain_step``), one
                    call per sample on (C, D) arrays (candidates as rows), measured motor positions
     sysid_replay   the workbench's actuator-domain replay (``sysid`` chain, float64, all samples at once
                    per stage): C candidate parameter sets of a coulomb_viscous effect at the left knee
-    warp_chain     the Warp ``ActuatorChain`` kernel with the candidates as envs, one launch per sample,
+    warp_chain     the Warp backend (``actuator.warp_chain.WarpChain``) with the candidates as envs, one launch per sample,
                    measured motor positions (m_meas path); "eager" launches and a captured "graph"
     newton         whole-robot k-step multiple shooting in Newton (``sysid.NewtonBackend``): C x W
                    worlds (W windows of k samples), chain + physics
@@ -73,27 +73,25 @@ class ChainInputs:
         self.T, self.D = self.q.shape
 
 
-def make_chain(params, setup, C: int, device: str, strengths: np.ndarray):
-    from legged_tendon.kernels.chain import ActuatorChain, ChainConfig
+def make_chain(spec, C: int, device: str, strengths: np.ndarray):
+    from legged_tendon.actuator.warp_chain import WarpChain
 
-    M = params.joints_per_leg
-    cfg = ChainConfig(control_type="P", action_scale=(1.0,) * M, kp=setup.kp, kd=setup.kd, default_q=(0.0,) * M,
-                      **setup.actuator)
-    chain = ActuatorChain(params, cfg, C, 2, device)
-    chain.set_env_params(strength=np.repeat(strengths[:, None], 2 * M, axis=1))
+    chain = WarpChain(spec, C, device)
+    chain.set_env_params(strength=np.repeat(strengths[:, None], spec.D, axis=1))
     return chain
 
 
-def numpy_replay(chain_cpu, x: ChainInputs, C: int) -> np.ndarray:
-    """(T, C, D) applied motor torque from the NumPy reference chain, one sample at a time."""
-    from legged_tendon.kernels.chain_ref import actuator_chain_ref
+def numpy_replay(spec, x: ChainInputs, C: int, strengths: np.ndarray) -> np.ndarray:
+    """(T, C, D) applied motor torque from the NumPy backend, one sample at a time."""
+    from legged_tendon.actuator.numpy_chain import chain_step
 
     out = np.empty((x.T, C, x.D))
     tau_prev = np.repeat(x.tau0[None], C, axis=0)
     ones = np.ones((C, 1))
+    st = np.repeat(strengths[:, None], x.D, axis=1)
     for t in range(x.T):
-        r = actuator_chain_ref(chain_cpu, ones * x.q[t], ones * x.qd[t], ones * x.target[t], tau_prev,
-                               m_meas=ones * x.m_pos[t])
+        r = chain_step(spec, ones * x.q[t], ones * x.qd[t], ones * x.target[t], tau_prev, strength=st,
+                       m_meas=ones * x.m_pos[t])
         tau_prev = out[t] = r["tau_m"]
     return out
 
@@ -132,8 +130,8 @@ class WarpReplay:
 
 
 def sysid_replay_fn(log, params, C: int, rng: np.random.Generator) -> Callable[[], dict]:
+    from legged_tendon.actuator.effects import EffectInstance, get_effect
     from legged_tendon.sysid.data import prepare
-    from legged_tendon.sysid.effects import EffectInstance, get_effect
     from legged_tendon.sysid.model import Model
 
     data = prepare(log, params)
@@ -166,8 +164,8 @@ def main(argv: list[str] | None = None) -> int:
     except (RuntimeError, ValueError) as exc:
         ap.error(f"--device {args.device}: {exc}")
     from legged_tendon.measurements import read_log
-    from legged_tendon.sysid.newton_backend import NewtonBackend, ShootingConfig, task_setup
-    from legged_tendon.sysid.newton_logs import record_crouch_log
+    from legged_tendon.sysid.newton.backend import NewtonBackend, ShootingConfig, replay_spec, task_setup
+    from legged_tendon.sysid.newton.logs import record_crouch_log
 
     hw = dev.name if dev.is_cuda else cpu_name()
     print(f"# warp {wp.config.version}, numpy {np.__version__}, device {dev.alias} ({hw}), "
@@ -185,7 +183,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"# recorded a {log.num_samples}-sample crouch log at {log.rate_hz:g} Hz in "
               f"{time.perf_counter() - t0:.1f} s (not timed below)")
     setup = task_setup(str(log.meta.get("task", "biped_jump")))
-    params = setup.params
+    params = setup.actuator_params
+    spec = replay_spec(setup, "P")
     C, T = args.candidates, log.num_samples
     strengths = 0.9 + (0.4 / C) * (np.arange(C) - C // 2)   # in [0.7, 1.1), the truth 0.9 at C // 2
     x = ChainInputs(log)
@@ -196,9 +195,8 @@ def main(argv: list[str] | None = None) -> int:
     def report(name: str, device: str, varies: str, n: int, s: float, agree: str) -> None:
         print(f"{name:20s} {device:>7s} {varies:21s} {T:6d} {C:5d} {s:9.4f} {n / s:15.4g} {agree:>12s}", flush=True)
 
-    chain_cpu = make_chain(params, setup, C, "cpu", strengths)
     if "numpy_ref" not in skip or "warp_chain" not in skip:
-        s, ref = timed(lambda: numpy_replay(chain_cpu, x, C), "cpu", args.repeats)
+        s, ref = timed(lambda: numpy_replay(spec, x, C, strengths), "cpu", args.repeats)
         if "numpy_ref" not in skip:
             report("numpy_ref", "cpu", "motor strength", C * T, s, "-")
     if "sysid_replay" not in skip:
@@ -206,7 +204,7 @@ def main(argv: list[str] | None = None) -> int:
         s, _ = timed(fn, "cpu", args.repeats)
         report("sysid_replay", "cpu", "coulomb_viscous@knee", C * T, s, "-")
     if "warp_chain" not in skip:
-        chain = make_chain(params, setup, C, dev.alias, strengths)
+        chain = make_chain(spec, C, dev.alias, strengths)
         for mode in ("eager", "graph"):
             rep = WarpReplay(chain, x, C, dev.alias, graph=mode == "graph")
             s, out = timed(rep, dev.alias, args.repeats)

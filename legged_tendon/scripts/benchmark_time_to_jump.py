@@ -94,15 +94,13 @@ def main(argv: list[str] | None = None) -> int:
         meta = json.loads(meta_path.read_text())
         launch = float(meta["launch_time"])
     else:
-        from legged_tendon.rl.train import train
+        from legged_tendon.rl.train import train_task
 
-        ns = argparse.Namespace(task=args.task, num_envs=args.num_envs, seed=args.seed,
-                                max_iterations=args.max_iterations, device=args.device, headless=True, resume=False,
-                                load_run=None, checkpoint=None, experiment_name=None, run_name="ttj",
-                                distributed=False, max_time_s=args.max_time_s,
-                                env_overrides={"sim.compile_post_physics": True} if args.compile else {},
-                                train_overrides={"runner.save_interval": args.save_interval})
-        run_dir = train(ns, Path(args.log_root) if args.log_root else None)
+        run_dir = train_task(args.task, device=args.device, num_envs=args.num_envs, seed=args.seed,
+                             iterations=args.max_iterations, run_name="ttj", max_time_s=args.max_time_s,
+                             env_overrides={"sim.compile_post_physics": True} if args.compile else {},
+                             train_overrides={"runner.save_interval": args.save_interval},
+                             log_root=Path(args.log_root) if args.log_root else None)
         launch = LAUNCH
         meta = {"launch_time": launch, "command": " ".join(sys.argv), "task": args.task, "num_envs": args.num_envs,
                 "device": args.device, "trained_s": time.time() - launch}

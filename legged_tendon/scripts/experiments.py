@@ -32,9 +32,9 @@ def main(argv: list[str] | None = None) -> int:
 
     from legged_tendon.envs.base.config import ConfigError, resolve
     from legged_tendon.envs.registry import get_task
-    from legged_tendon.rl.experiments import Budget, main_args, run_experiments, worker_from_args
-    from legged_tendon.rl.jobs import UnitFailed, run_worker
-    from legged_tendon.rl.results_report import write_report
+    from legged_tendon.studies.experiments import Budget, main_args, run_experiments, worker_from_args
+    from legged_tendon.studies.jobs import UnitFailed, run_worker
+    from legged_tendon.studies.results_report import write_report
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     main_args(ap)

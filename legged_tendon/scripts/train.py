@@ -1,5 +1,6 @@
 """Train a policy:  python legged_tendon/scripts/train.py --task=biped_jump [--num_envs 4096] [--device cuda:0]
 
+On an identified model:  ... --actuators <workbench output>/actuators_fitted.toml
 Time-boxed:  ... --max_time_s 600   (stops after the iteration passing 600 s, final checkpoint saved)
 Multi-GPU:  torchrun --nproc_per_node=N legged_tendon/scripts/train.py --task=biped_jump --distributed
 """
@@ -15,7 +16,12 @@ os.environ.setdefault("NCCL_NVLS_ENABLE", "0")  # never NVLink multicast (can ta
 
 
 def main(argv: list[str] | None = None) -> int:
-    from legged_tendon.rl.train import train
+    from pathlib import Path
+
+    from legged_tendon.envs.base.config import resolve
+    from legged_tendon.envs.registry import get_task
+    from legged_tendon.rl.runs import find_checkpoint, find_run
+    from legged_tendon.rl.train import train_task
     from legged_tendon.utils.cli import base_parser, check_args
 
     ap = base_parser(__doc__.strip())
@@ -27,9 +33,18 @@ def main(argv: list[str] | None = None) -> int:
     args = check_args(ap, ap.parse_args(argv))
     if args.max_time_s is not None and args.max_time_s <= 0:
         ap.error(f"--max_time_s must be > 0 seconds, got {args.max_time_s}")
-    from pathlib import Path
-
-    train(args, Path(args.log_root) if args.log_root else None)
+    log_root = Path(args.log_root) if args.log_root else None
+    resume_from = None
+    if args.resume:
+        experiment = args.experiment_name or resolve(get_task(args.task).train_cfg).runner.experiment_name
+        try:
+            resume_from = find_checkpoint(find_run(experiment, args.load_run, log_root), args.checkpoint)
+        except FileNotFoundError as exc:
+            ap.error(f"--resume: {exc}")
+    train_task(args.task, device=args.device, num_envs=args.num_envs, seed=args.seed, iterations=args.max_iterations,
+               env_overrides=args.env_overrides, train_overrides=args.train_overrides, log_root=log_root,
+               run_name=args.run_name, experiment_name=args.experiment_name, resume_from=resume_from,
+               max_time_s=args.max_time_s, distributed=args.distributed, record={"argv": sys.argv[1:]})
     return 0
 
 

@@ -21,7 +21,7 @@ def _has_backend(argv: list[str]) -> bool:
 def main(argv: list[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     if _has_backend(args):
-        from legged_tendon.sysid.newton_cli import main as compare_main
+        from legged_tendon.sysid.newton.cli import main as compare_main
 
         return compare_main(args[1:])
     from legged_tendon.sysid.cli import main as cli_main

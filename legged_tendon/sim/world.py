@@ -26,7 +26,7 @@ class SimSettings:
     """Physics settings.
 
     Attributes:
-        dt: control period, s (physics substep = dt / substeps).
+        control_dt: control period, s (physics substep physics_dt = control_dt / substeps).
         substeps: physics substeps per control step.
         solver: "mujoco" (SolverMuJoCo, the default and the only one that stands at dt 5 ms),
             "featherstone" or "xpbd" (need dt around 1 ms).
@@ -36,7 +36,7 @@ class SimSettings:
         integrator: MuJoCo integrator ("implicitfast", "euler").
     """
 
-    dt: float = 0.02
+    control_dt: float = 0.02
     substeps: int = 4
     solver: str = "mujoco"
     iterations: int = 10
@@ -49,13 +49,14 @@ class SimSettings:
     def __post_init__(self) -> None:
         if self.solver not in SOLVERS:
             raise ValueError(f"sim.solver: expected one of {SOLVERS}, got {self.solver!r}")
-        if not (self.dt > 0 and self.substeps >= 1):
-            raise ValueError(f"sim: dt must be > 0 and substeps >= 1, got dt={self.dt}, substeps={self.substeps}")
+        if not (self.control_dt > 0 and isinstance(self.substeps, int) and self.substeps >= 1):
+            raise ValueError(f"sim: control_dt must be > 0 s and substeps an integer >= 1, got control_dt="
+                             f"{self.control_dt}, substeps={self.substeps!r}")
 
     @property
     def physics_dt(self) -> float:
         """Physics substep, s."""
-        return self.dt / self.substeps
+        return self.control_dt / self.substeps
 
 
 class RobotWorlds:

@@ -13,10 +13,7 @@ effect is missing, add it, refit and report.
 See docs/workbench.md.
 """
 
-from legged_tendon.sysid.compare import CompareResult, compare, compare_prediction
-from legged_tendon.sysid.data import ReplayConfig, ReplayData, prepare
-from legged_tendon.sysid.diagnose import Diagnosis, diagnose
-from legged_tendon.sysid.effects import (
+from legged_tendon.actuator.effects import (
            Effect,
            EffectError,
            EffectInstance,
@@ -25,7 +22,11 @@ from legged_tendon.sysid.effects import (
            get_effect,
            register_effect,
 )
-from legged_tendon.sysid.export import export_params, instances_from_params
+from legged_tendon.actuator.spec import effects_from_params
+from legged_tendon.sysid.compare import CompareResult, compare, compare_prediction
+from legged_tendon.sysid.data import ReplayConfig, ReplayData, prepare
+from legged_tendon.sysid.diagnose import Diagnosis, diagnose
+from legged_tendon.sysid.export import export_params
 from legged_tendon.sysid.generate import GeneratorConfig, HiddenEffect, generate
 from legged_tendon.sysid.model import Model
 from legged_tendon.sysid.refit import FitResult, refit
@@ -36,4 +37,4 @@ from legged_tendon.sysid.workflow import fit_effect, run_loop
 __all__ = ["ActuatorBackend", "Backend", "CompareResult", "Diagnosis", "Effect", "EffectError", "EffectInstance",
            "FitResult", "GeneratorConfig", "HiddenEffect", "Model", "Param", "Prediction", "ReplayConfig", "ReplayData",
            "compare", "compare_prediction", "diagnose", "effect_names", "export_params", "fit_effect", "generate",
-           "get_effect", "instances_from_params", "prepare", "refit", "register_effect", "run_loop", "run_report"]
+           "get_effect", "effects_from_params", "prepare", "refit", "register_effect", "run_loop", "run_report"]

@@ -133,13 +133,13 @@ def _replay_config(args):
 
 
 def _model(args):
-    from legged_tendon.sysid.export import instances_from_params
+    from legged_tendon.actuator.spec import effects_from_params
     from legged_tendon.sysid.replay import ActuatorBackend
     from legged_tendon.sysid.report import load_params, read_replay_log
 
     log = read_replay_log(args.log)
     params = load_params(args.robot, args.params)
-    base = instances_from_params(params, log.joint_names)
+    base = effects_from_params(params, log.joint_names)
     return log, params, ActuatorBackend(params, base, _replay_config(args)).model(log, source=args.log)
 
 
@@ -243,7 +243,7 @@ def cmd_coverage(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from legged_tendon.sysid.effects import EffectError
+    from legged_tendon.actuator.effects import EffectError
     from legged_tendon.sysid.export import ExportError
 
     ap = build_parser()

@@ -22,11 +22,10 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy.signal import savgol_filter
 
+from legged_tendon.actuator.numpy_chain import ELASTIC, OUTPUTS, ChainInputs, controller_bound, workbench_spec
 from legged_tendon.assets.actuator_params import ActuatorParams
 from legged_tendon.kernels.transmission_ref import joint_to_motor_pos
 from legged_tendon.measurements import Log, LogError, validate_log
-from legged_tendon.sysid.bound import controller_bound
-from legged_tendon.sysid.chain import ELASTIC, OUTPUTS, ChainInputs
 from legged_tendon.sysid.phases import phase_labels
 
 REQUIRED = ("q", "qd", "m_pos", "tau_cmd")
@@ -182,11 +181,12 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
     tau_m_raw = log["tau_m"] if "tau_m" in log else np.clip(raw["tau_cmd"], -params.peak_torque.max(),
                                                              params.peak_torque.max())
     tau_prev = np.vstack([tau_m_raw[:1], tau_m_raw[:-1]])
-    bound = controller_bound(params, raw["q"], raw["qd"], raw["m_pos"], tau_prev, config.clip_mode)
+    spec = workbench_spec(params, log.joint_names, elastic)
+    bound = controller_bound(spec, raw["q"], raw["qd"], raw["m_pos"], tau_prev, config.clip_mode)
     q_meas = _shift_back(raw["q"], n)
     qd_meas = _shift_back(raw["qd"], n)
     q, qd = state_estimate(q_meas, qd_meas, dt, config)
-    inputs = ChainInputs.build(params, tau_cmd=raw["tau_cmd"], bound=bound["tau_m_bound"], q=q, qd=qd, dt=dt,
+    inputs = ChainInputs.build(spec, tau_cmd=raw["tau_cmd"], bound=bound["tau_m_bound"], q=q, qd=qd, dt=dt,
                                joint_names=log.joint_names, elastic=elastic)
     measured: dict[str, np.ndarray] = {}
     for c in outs:
@@ -246,6 +246,6 @@ def perturbed(data: ReplayData, rng: np.random.Generator, scale: float = 1.0, wi
     qd_meas = data.qd_meas + scale * sqd * rng.standard_normal(data.qd_meas.shape)
     cfg = data.config if window == 1.0 else replace(data.config, sg_window_s=data.config.sg_window_s * window)
     q, qd = state_estimate(q_meas, qd_meas, data.inputs.dt, cfg)
-    inputs = ChainInputs.build(data.params, tau_cmd=data.inputs.tau_cmd, bound=data.inputs.bound, q=q, qd=qd,
+    inputs = ChainInputs.build(data.inputs.spec, tau_cmd=data.inputs.tau_cmd, bound=data.inputs.bound, q=q, qd=qd,
                                dt=data.inputs.dt, joint_names=data.joint_names, elastic=data.inputs.elastic)
     return replace(data, inputs=inputs, q_meas=q_meas, qd_meas=qd_meas)

@@ -37,12 +37,13 @@ import numpy as np
 from scipy import stats
 from scipy.optimize import least_squares, lsq_linear
 
-from legged_tendon.sysid.effects import Effect, EffectInstance, Evidence, effect_names, get_effect
+from legged_tendon.actuator.effects import Effect, EffectInstance, effect_names, get_effect
 from legged_tendon.sysid.evidence import ResidualView
 from legged_tendon.sysid.metrics import holm, holm_adjusted, ljung_box, max_cross_correlation
 from legged_tendon.sysid.model import Model, Objective, usable_columns
 from legged_tendon.sysid.problem import FD_STEP as FD
 from legged_tendon.sysid.problem import Problem
+from legged_tendon.sysid.signatures import Evidence, signature
 
 NUISANCE_GRID = 8
 PROFILE_GRID = 16
@@ -352,7 +353,7 @@ def diagnose(model: Model, *, effects: Sequence[str] | None = None, alpha: float
     view = ResidualView(data.inputs, model.signals, model.residual(), data.sigma, data.train)
     for c in ranked[:evidence_top]:
         if c.significant:
-            c.evidence = c.effect.signature(view, c.joint)
+            c.evidence = signature(c.effect.name, view, c.joint)
     alarms = residual_alarms(model, alpha)
     return Diagnosis(ranked, alarms, alpha, N, rss_full, data.joint_names)
 

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:  # pragma: no cover
-    from legged_tendon.sysid.chain import ChainInputs, Signals
+    from legged_tendon.actuator.numpy_chain import ChainInputs, Signals
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,8 @@
 * Effects that *are* a nominal parameter are written into it: a coupling error fitted on the same
   row of both legs changes ``[coupling].J_m2j`` (the file has one block for both legs; the two legs'
   fits are averaged). Everything else goes into ``[[effects]]`` tables (name, joint, parameters), which
-  ``load_actuator_params`` reads and :func:`instances_from_params` turns back into effect instances.
+  ``load_actuator_params`` reads and ``actuator.spec.effects_from_params`` turns back into effect instances
+  (the simulator runs them: ``train.py --actuators <file>``).
 * Every written number keeps the ``{value, unit, source}`` form with
   ``source = "fitted: <report id>, 95% CI [lo, hi]"``.
 * The copy is written next to the report; the source file is never modified unless the target is
@@ -23,8 +24,9 @@ from pathlib import Path
 import numpy as np
 import tomli_w
 
+from legged_tendon.actuator.effects import EffectError, EffectInstance
+from legged_tendon.actuator.spec import effects_from_params
 from legged_tendon.assets.actuator_params import ActuatorParams, load_actuator_params
-from legged_tendon.sysid.effects import EffectError, EffectInstance, get_effect
 from legged_tendon.sysid.refit import ParamEstimate
 
 WORKBENCH_MARK = "# Effects added by the model-validation workbench"
@@ -38,18 +40,6 @@ def report_id(now: _dt.datetime | None = None) -> str:
     """An id like ``workbench-20260115-143012``."""
     now = now or _dt.datetime.now()
     return now.strftime("workbench-%Y%m%d-%H%M%S")
-
-
-def instances_from_params(params: ActuatorParams, joint_names: Sequence[str]) -> list[EffectInstance]:
-    """The ``[[effects]]`` of a parameter file as effect instances; EffectError on unknown names/params."""
-    out = []
-    for e in params.effects:
-        eff = get_effect(e["name"])
-        if e["joint"] not in joint_names:
-            raise EffectError(f"{params.path}: effect {e['name']!r} names unknown joint {e['joint']!r}")
-        j = list(joint_names).index(e["joint"])
-        out.append(EffectInstance(eff, j, eff.to_vector(e["params"])))
-    return out
 
 
 def _toml_value(v) -> str:
@@ -165,7 +155,7 @@ def export_params(params: ActuatorParams, instances: Sequence[EffectInstance], e
     tmp.write_text(text)
     try:
         loaded = load_actuator_params(tmp)
-        instances_from_params(loaded, names)
+        effects_from_params(loaded, names)
     except (ValueError, EffectError) as exc:
         tmp.unlink(missing_ok=True)
         raise ExportError(f"export: the written file does not load back ({exc})") from None

@@ -24,13 +24,12 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from legged_tendon.actuator.effects import EffectError, EffectInstance, get_effect
+from legged_tendon.actuator.numpy_chain import ELASTIC, ChainInputs, controller_bound, run_chain, workbench_spec
 from legged_tendon.assets.actuator_params import ActuatorParams
 from legged_tendon.assets.robot_params import RobotParams
 from legged_tendon.kernels.transmission_ref import joint_to_motor_pos
 from legged_tendon.measurements import Log, LogError, make_meta, validate_log
-from legged_tendon.sysid.bound import controller_bound
-from legged_tendon.sysid.chain import ELASTIC, ChainInputs, run_chain
-from legged_tendon.sysid.effects import EffectError, EffectInstance, get_effect
 from legged_tendon.sysid.excitation import ExcitationConfig, excitation
 from legged_tendon.sysid.sensors import NoiseDraws, SensorConfig, measure, noise_floor
 
@@ -152,8 +151,8 @@ def generate(params: ActuatorParams, robot: RobotParams, hidden: Sequence[Hidden
     L = D // M
     A = params.torque_map()
     peak = np.tile(params.peak_torque, L)
-    inputs = ChainInputs.build(params, tau_cmd=tau_cmd, bound=np.tile(peak, (T, 1)), q=q, qd=qd, dt=dt,
-                               joint_names=names, elastic=config.elastic)
+    spec = workbench_spec(params, names, config.elastic)
+    inputs = ChainInputs.build(spec, tau_cmd=tau_cmd, bound=np.tile(peak, (T, 1)), q=q, qd=qd, dt=dt)
     floor = noise_floor(config.sensors, params, L)
     nominal_out, _ = run_chain(inputs, [])
     instances = resolve_hidden(hidden, inputs, rng)
@@ -174,7 +173,7 @@ def generate(params: ActuatorParams, robot: RobotParams, hidden: Sequence[Hidden
         s, _ = run_chain(inputs.with_signals(bound=bound), instances)
         meas = measure(config.sensors, dt, q, rigid + s.enc[0], s.tau_m[0], s.tau_j_meas[0], peak, noise, qd[0], w0)
         prev = np.vstack([meas["tau_m"][:1], meas["tau_m"][:-1]])
-        b = controller_bound(params, meas["q"], meas["qd"], meas["m_pos"], prev, config.clip_mode)
+        b = controller_bound(spec, meas["q"], meas["qd"], meas["m_pos"], prev, config.clip_mode)
         change = float(np.max(np.abs(b["tau_m_bound"] - bound)))
         bound = b["tau_m_bound"]
         if change == 0.0:

@@ -16,9 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from legged_tendon.sysid.chain import Signals, first_stage, run_chain
+from legged_tendon.actuator.effects.base import STAGES, EffectInstance
+from legged_tendon.actuator.numpy_chain import Signals, first_stage, run_chain
 from legged_tendon.sysid.data import ReplayData
-from legged_tendon.sysid.effects.base import STAGES, EffectInstance
 
 MAD_TO_SIGMA = 1.4826
 

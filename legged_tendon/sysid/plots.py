@@ -10,8 +10,8 @@ import numpy as np
 if TYPE_CHECKING:  # pragma: no cover
     from legged_tendon.sysid.compare import CompareResult
     from legged_tendon.sysid.diagnose import Diagnosis
-    from legged_tendon.sysid.effects import Evidence
     from legged_tendon.sysid.replay import Prediction
+    from legged_tendon.sysid.signatures import Evidence
     from legged_tendon.sysid.workflow import LadderStep
 
 DPI = 80

@@ -11,7 +11,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from legged_tendon.sysid.effects import EffectInstance
+from legged_tendon.actuator.effects import EffectInstance
 from legged_tendon.sysid.model import Model, Objective
 
 FD_STEP = 1e-3  # forward-difference step in normalised units

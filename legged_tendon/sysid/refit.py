@@ -34,8 +34,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares, minimize
 
+from legged_tendon.actuator.effects import EffectInstance
 from legged_tendon.sysid.data import perturbed
-from legged_tendon.sysid.effects import EffectInstance
 from legged_tendon.sysid.model import Model, Objective, usable_columns
 from legged_tendon.sysid.problem import Problem
 

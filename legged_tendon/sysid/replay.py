@@ -13,10 +13,10 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from legged_tendon.actuator.effects import EffectInstance
 from legged_tendon.assets.actuator_params import ActuatorParams
 from legged_tendon.measurements import Log
 from legged_tendon.sysid.data import ReplayConfig, ReplayData, prepare
-from legged_tendon.sysid.effects import EffectInstance
 from legged_tendon.sysid.model import Model, estimate_sigma
 
 UNITS = {"tau_m": "N*m", "tau_j": "N*m", "enc_err": "rad", "tau_m_bound": "N*m", "tau_j_safe": "N*m"}

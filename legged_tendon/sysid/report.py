@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from legged_tendon.actuator.spec import effects_from_params
 from legged_tendon.assets.actuator_params import ActuatorParams, load_actuator_params
 from legged_tendon.assets.robot_params import robot_dir
 from legged_tendon.measurements import Log, read_log
@@ -24,7 +25,7 @@ from legged_tendon.sysid import plots
 from legged_tendon.sysid.compare import CompareResult
 from legged_tendon.sysid.data import REQUIRED, ReplayConfig
 from legged_tendon.sysid.diagnose import Diagnosis
-from legged_tendon.sysid.export import dr_ranges, export_params, instances_from_params, report_id, write_dr_ranges
+from legged_tendon.sysid.export import dr_ranges, export_params, report_id, write_dr_ranges
 from legged_tendon.sysid.replay import ActuatorBackend
 from legged_tendon.sysid.workflow import LoopResult, run_loop
 
@@ -161,7 +162,7 @@ def run_report(log_path: str | Path, robot: str, out_dir: str | Path, *, params_
     params = load_params(robot, params_path)
     if log.meta.get("robot") != robot:
         say(f"note: log robot {log.meta.get('robot')!r} differs from --robot {robot!r}")
-    base = instances_from_params(params, log.joint_names)
+    base = effects_from_params(params, log.joint_names)
     say(f"{log.num_samples} samples at {log.rate_hz:g} Hz, {log.num_joints} joints; "
         f"{len(base)} effect(s) already in the parameter file")
     model = ActuatorBackend(params, base, config).model(log, source=str(log_path))

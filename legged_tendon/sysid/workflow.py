@@ -1,26 +1,34 @@
-"""The workbench loop: compare -> diagnose -> add the top effect -> refit -> accept on held-out data.
+"""The workbench's identification loop: compare -> diagnose -> add effects -> refit -> accept on held-out data.
 
     model = nominal chain
-    repeat (at most ``max_effects`` times):
+    repeat (until nothing is significant, or at most ``max_rounds`` rounds):
         diagnose(model)                          ranked (effect, joint) candidates
-        for the top candidates (at most ``tries``):
-            refit all added effects + the candidate jointly (training split)
-            accept if the held-out weighted RSS falls by more than 2 per added parameter
+        strategy "single":  for the top candidates (at most ``tries``): refit all added effects + the
+                            candidate jointly (training split); keep the first one accepted
+        strategy "grouped": for the top effects (at most ``tries`` names): add the effect on every joint
+                            where it is significant, refit jointly, drop members fitted at their null;
+                            of the groups accepted keep the one with the largest margin
+        accepted = the held-out weighted RSS falls by more than 2 per added parameter
         stop when nothing is significant or no candidate is accepted
 
 Every tried model becomes a step of the *model ladder* (held-out fit % per channel, AIC / BIC on the
-training split, dAIC / dBIC against the previous accepted model, accepted or not).
+training split, dAIC / dBIC against the previous accepted model, accepted or not). "grouped" finds a
+plant with the same effect on many joints in fewer rounds (the closed loop uses it); "single" adds one
+(effect, joint) per round. The final model is refitted with the full intervals.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
+import numpy as np
+
+from legged_tendon.actuator.effects import EffectError, EffectInstance, get_effect
 from legged_tendon.sysid.compare import CompareResult, compare_prediction
 from legged_tendon.sysid.diagnose import Diagnosis, affected_columns, diagnose, profile_test, quick_fit, score_test
-from legged_tendon.sysid.effects import EffectError, EffectInstance, get_effect
 from legged_tendon.sysid.generate import joint_index
 from legged_tendon.sysid.metrics import fit_percent, information_criteria
 from legged_tendon.sysid.model import Model, Objective, usable_columns
@@ -123,7 +131,18 @@ class Iteration:
 
 @dataclass
 class LoopResult:
-    """Result of :func:`run_loop`."""
+    """Result of :func:`run_loop`.
+
+    Attributes:
+        initial, final: compare results of the start and the final model.
+        model: the final model (start + accepted effects).
+        fit: the final refit with full intervals (None when nothing was added).
+        ladder: every model tried.
+        iterations: the rounds.
+        stop_reason: why the rounds ended.
+        rounds: rounds run; max_rounds: the limit (None: until nothing is significant).
+        wall_s: seconds spent.
+    """
 
     initial: CompareResult
     final: CompareResult
@@ -131,48 +150,155 @@ class LoopResult:
     ladder: list[LadderStep]
     iterations: list[Iteration]
     stop_reason: str
+    fit: FitResult | None = None
+    rounds: int = 0
+    max_rounds: int | None = None
+    wall_s: float = 0.0
 
     @property
     def accepted(self) -> list[LadderStep]:
         return [s for s in self.ladder if s.accepted]
 
+    @property
+    def instances(self) -> tuple[EffectInstance, ...]:
+        return self.model.instances
 
-def run_loop(model: Model, *, max_effects: int = 3, tries: int = 3, alpha: float = 0.01,
-             effects: Sequence[str] | None = None, progress: Callable[[str], None] | None = None) -> LoopResult:
-    """Compare, diagnose, add, refit and accept on held-out data until nothing is missing."""
+
+STRATEGIES = ("single", "grouped")
+SAFETY_ROUNDS = 50  # "until nothing is significant" still stops here (each round adds at least one effect)
+
+
+def at_null(fit: FitResult, inst: EffectInstance, names: Sequence[str]) -> bool:
+    """Every (non-nuisance) parameter of ``inst`` fitted at its null value."""
+    label = inst.label(names)
+    for p in inst.effect.params:
+        if p.nuisance:
+            continue
+        e = fit.estimate(label, p.name)
+        if abs(e.value - p.null) > 1e-4 * p.scale:
+            return False
+    return True
+
+
+def margin(step: LadderStep, current: LadderStep) -> float:
+    """Held-out RSS reduction beyond the acceptance threshold (``ACCEPT_PER_PARAM`` per added parameter)."""
+    return current.rss_held - step.rss_held - ACCEPT_PER_PARAM * (step.k - current.k)
+
+
+def _try_group(nominal: Model, model: Model, group: list, names: Sequence[str], grouped: bool
+               ) -> tuple[Model, FitResult] | None:
+    """Refit ``model``'s effects plus the candidates of ``group``; grouped: drop members fitted at their null."""
+    n0 = len(model.instances)
+    with np.errstate(over="ignore", invalid="ignore"):  # interval checks of tried, unidentified groups
+        fit = refit(nominal, list(model.instances) + [c.instance() for c in group], eiv=0 if grouped else 2)
+        if grouped:
+            keep = [i for i in fit.instances[n0:] if not at_null(fit, i, names)]
+            if not keep:
+                return None
+            if len(keep) < len(group):
+                fit = refit(nominal, list(fit.instances[:n0]) + keep, eiv=0)
+    return model.with_instances(fit.instances), fit
+
+
+def run_loop(model: Model, *, strategy: str = "single", max_rounds: int | None = None, tries: int = 3,
+             alpha: float = 0.01, effects: Sequence[str] | None = None,
+             progress: Callable[[str], None] | None = None, max_effects: int | None = None) -> LoopResult:
+    """Compare, diagnose, add, refit and accept on held-out data until nothing is missing.
+
+    Args:
+        model: the start (usually the nominal chain on a prepared log).
+        strategy: "single" (one (effect, joint) per round) or "grouped" (one effect on every significant
+            joint per round), see the module doc.
+        max_rounds: most rounds (None: until nothing is significant; ``max_effects`` is an alias).
+        tries: candidates ("single") or effect names ("grouped") tried per round.
+        alpha: family-wise error rate of the diagnosis.
+        effects: effect names to test (default: every registered effect).
+        progress: optional callable(str).
+    """
+    if strategy not in STRATEGIES:
+        raise ValueError(f"strategy: expected one of {STRATEGIES}, got {strategy!r}")
+    limit = max_rounds if max_rounds is not None else max_effects
+    if limit is not None and limit < 1 or tries < 1:
+        raise ValueError(f"max_rounds and tries must be >= 1, got {limit}, {tries}")
     say = progress or (lambda s: None)
+    t0 = time.time()
+    names = model.data.joint_names
+    grouped = strategy == "grouped"
     nominal = model.with_instances(())
     initial = compare_prediction(prediction_of(model))
     current = evaluate_step(model, "nominal" if not model.instances else "start")
     ladder = [current]
     iterations: list[Iteration] = []
-    reason = f"reached the maximum of {max_effects} added effects"
-    for it in range(max_effects):
+    rounds = limit if limit is not None else SAFETY_ROUNDS
+    reason = (f"reached the maximum of {limit} rounds" if limit is not None
+              else f"reached the safety limit of {SAFETY_ROUNDS} rounds")
+    done = 0
+    for it in range(rounds):
         say(f"diagnosing (round {it + 1}): {len(model.instances)} effect(s) in the model")
         diag = diagnose(model, effects=effects, alpha=alpha, progress=say)
         iteration = Iteration(diag)
         iterations.append(iteration)
+        done = it + 1
         sig = diag.significant
         if not sig:
             reason = "no significant candidate effect left"
             break
-        for cand in sig[:tries]:
-            say(f"refitting with {cand.label} (+{len(cand.effect.params)} parameters)")
-            fit = refit(nominal, list(model.instances) + [cand.instance()])
-            new = model.with_instances(fit.instances)
-            step = evaluate_step(new, f"+ {cand.label}", fit)
+        if grouped:
+            order = list(dict.fromkeys(c.name for c in sig))[:tries]
+            cands = [(f"+ {n}@" + ",".join(names[c.joint] for c in sig if c.name == n), [c for c in sig if c.name == n])
+                     for n in order]
+        else:
+            cands = [(f"+ {c.label}", [c]) for c in sig[:tries]]
+        best: tuple[Model, LadderStep] | None = None
+        for label, group in cands:
+            say(f"refitting with {label[2:]} (+{sum(len(c.effect.params) for c in group)} parameters)")
+            tried = _try_group(nominal, model, group, names, grouped)
+            if tried is None:
+                continue
+            new, fit = tried
+            step = evaluate_step(new, label, fit)
             step.d_aic, step.d_bic = step.aic - current.aic, step.bic - current.bic
-            step.accepted = accepts(step, current)
+            step.accepted = False
             ladder.append(step)
             iteration.tried.append(step)
-            verdict = "accepted" if step.accepted else "rejected"
-            say(f"  {cand.label}: held-out RSS {current.rss_held:.4g} -> {step.rss_held:.4g} ({verdict})")
-            if step.accepted:
-                model, current = new, step
-                iteration.accepted = step
-                break
-        if iteration.accepted is None:
+            ok = accepts(step, current)
+            say(f"  held-out RSS {current.rss_held:.4g} -> {step.rss_held:.4g} ({'passes' if ok else 'fails'})")
+            if ok and (best is None or margin(step, current) > margin(best[1], current)):
+                best = (new, step)
+                if not grouped:
+                    break
+        if best is None:
             reason = "no candidate improved the held-out error"
             break
+        model, current = best
+        current.accepted = True
+        iteration.accepted = current
+    fit = None
+    if model.instances:
+        fit = refit(nominal, list(model.instances))
+        model = model.with_instances(fit.instances)
     final = compare_prediction(prediction_of(model))
-    return LoopResult(initial, final, model, ladder, iterations, reason)
+    return LoopResult(initial, final, model, ladder, iterations, reason, fit, done, limit, time.time() - t0)
+
+
+def trusted_instances(fit: FitResult | None, names: Sequence[str]) -> tuple[list[EffectInstance], list[str]]:
+    """The fitted instances worth simulating: a parameter fitted *at a physical bound other than its null*
+    is not identified (the data push it there; its interval reaches the bound) and is set to its null; an
+    instance left at its null is dropped. Returns (instances, one note per change)."""
+    if fit is None:
+        return [], []
+    out, notes = [], []
+    for inst in fit.instances:
+        theta = np.array(inst.theta, dtype=np.float64)
+        label = inst.label(names)
+        for k, p in enumerate(inst.effect.params):
+            e = fit.estimate(label, p.name)
+            if e.at_bound and abs(e.value - p.null) > 1e-4 * p.scale:
+                notes.append(f"{label}.{p.name} = {e.value:.4g} {p.unit} sits at its physical bound (not identified): "
+                             f"set to its null {p.null:g}")
+                theta[k] = p.null
+        if np.array_equal(theta, inst.effect.null()):
+            notes.append(f"{label}: nothing identified, left out")
+            continue
+        out.append(inst.with_theta(theta))
+    return out, notes

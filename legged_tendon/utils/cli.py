@@ -10,6 +10,7 @@ import warnings
 import torch
 
 from legged_tendon.envs.base.config import ConfigError, resolve
+from legged_tendon.envs.base.setup import RobotSetup
 from legged_tendon.envs.registry import get_task, task_names
 
 CPU_DEFAULT_ENVS = 64
@@ -29,6 +30,9 @@ def base_parser(description: str) -> argparse.ArgumentParser:
     ap.add_argument("--experiment_name", default=None, help="logs/<experiment_name>/ (default: the task's)")
     ap.add_argument("--run_name", default=None, help="suffix of the run folder")
     ap.add_argument("--log_root", default=None, help="folder holding logs/<experiment>/ (default: repo logs/)")
+    ap.add_argument("--actuators", default=None, metavar="FILE",
+                    help="actuator parameter file to simulate (default: the robot's actuators.toml); its [[effects]] "
+                         "are simulated: a workbench-fitted file, or a plant such as plant_hidden_effects.toml")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="config override, repeatable: env.<section>.<key>=V or train.<section>.<key>=V "
                          "(V a Python literal, else a string), e.g. env.sim.use_cuda_graph=False")
@@ -61,8 +65,11 @@ def check_args(ap: argparse.ArgumentParser, args: argparse.Namespace) -> argpars
             ap.error(f"--{name} must be >= 1, got {v}")
     try:
         args.env_overrides, args.train_overrides = parse_overrides(getattr(args, "set", []) or [])
+        if getattr(args, "actuators", None):
+            args.env_overrides["actuator.file"] = args.actuators
         task = get_task(args.task)
-        resolve(task.env_cfg, args.env_overrides)  # unknown keys fail here, before anything is built
+        env_cfg = resolve(task.env_cfg, args.env_overrides)  # unknown keys fail here, before anything is built
+        RobotSetup.from_cfg(env_cfg)  # a bad actuator file or effect fails here too
         resolve(task.train_cfg, args.train_overrides)
     except (ValueError, ConfigError) as exc:
         ap.error(f"--set: {exc}" if not str(exc).startswith("--set") else str(exc))

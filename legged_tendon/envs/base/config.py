@@ -19,7 +19,7 @@ import copy
 import inspect
 from typing import Any, Iterable, Mapping
 
-OPEN_SECTIONS = ("rewards.scales", "noise.noise_scales", "control.stiffness", "control.damping")
+OPEN_SECTIONS = ("rewards.scales", "observations.scales", "observations.noise", "control.stiffness", "control.damping")
 
 
 class ConfigError(ValueError):

@@ -1,13 +1,16 @@
-"""LeggedRobot: rsl-rl-lib 5.x VecEnv of N Newton worlds with the tendon actuator chain in the loop.
+"""LeggedRobot: rsl-rl-lib VecEnv of N Newton worlds with the actuator model in the loop.
 
-step(actions):  random pool refresh -> pushes (every push interval) -> clip + action delay ->
-[Warp graph: substeps x (actuator chain -> Newton step) -> foot forces] -> [torch CUDA graph on CUDA:
-state buffers -> terminations -> rewards -> resets of done envs -> observations]. Everything stays on
-the device and every buffer is written in place; nothing in step() reads back to the host.
+step(actions):  random pool refresh -> pushes (every push interval) -> clip, non-finite guard ->
+[Warp graph: action stage (delay) -> substeps x (actuator chain -> Newton step) -> foot forces] ->
+[post-physics (torch.compile'd on CUDA; optionally a torch CUDA graph): state buffers -> terminations ->
+rewards -> resets of done envs -> observations]. Everything stays on the device and every buffer is
+written in place; nothing in step() reads back to the host.
 
-Observation terms are ``_obs_<name>`` methods (see ``observations.py``) and reward terms
-``_reward_<name>`` methods (``rewards.py``); the config lists term names and scales, and unknown
-names fail at construction.
+The robot set-up comes from the config (``setup.RobotSetup``): the actuator file (``actuator.file``) and
+its ``[[effects]]``, simulated by the chain (``actuator.warp_chain.WarpChain``). Observation terms are
+``_obs_<name>`` methods (``observations.py``) and reward terms ``_reward_<name>`` methods
+(``rewards.py``); the config lists term names, scales and noise by name, and unknown names fail at
+construction. Domain randomisation is an object the env holds (``domain_rand.DomainRandomization``).
 """
 
 from __future__ import annotations
@@ -20,18 +23,15 @@ import torch
 import warp as wp
 from tensordict import TensorDict
 
-from legged_tendon import ROBOTS_DIR
-from legged_tendon.assets.actuator_params import load_actuator_params
-from legged_tendon.assets.mjcf_writer import standing_height
-from legged_tendon.assets.robot_params import JOINT_NAMES, LEG_NAMES, load_robot_params
-from legged_tendon.envs.base import domain_rand
+from legged_tendon.actuator.warp_chain import WarpChain
 from legged_tendon.envs.base.config import Cfg, ConfigError
+from legged_tendon.envs.base.domain_rand import DomainRandomization
 from legged_tendon.envs.base.math_utils import quat_rotate_inverse, quat_to_roll_pitch
-from legged_tendon.envs.base.observations import BaseObservations
+from legged_tendon.envs.base.observations import BaseObservations, obs_layout
+from legged_tendon.envs.base.post_physics import PostPhysics
 from legged_tendon.envs.base.random_pool import RandomPool
 from legged_tendon.envs.base.rewards import BaseRewards
-from legged_tendon.kernels.chain import ActuatorChain, ChainConfig
-from legged_tendon.kernels.plant_effects import PlantEffects
+from legged_tendon.envs.base.setup import RobotSetup
 from legged_tendon.sim.device import share_stream_with_torch
 from legged_tendon.sim.world import RobotWorlds, SimSettings
 
@@ -48,6 +48,9 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         cfg: resolved environment config (``resolve(LeggedRobotCfg subclass)``).
         device: torch/warp device string ("cpu", "cuda:0").
         seed: seed of the environment's random streams.
+
+    Time steps: ``physics_dt`` (the physics substep, s) and ``control_dt`` (the policy step, s; also
+    ``dt``, legged_gym's name).
     """
 
     def __init__(self, cfg: Cfg, device: str = "cpu", seed: int = 0):
@@ -59,58 +62,50 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         self.generator.manual_seed(int(seed))
         self.rng = np.random.default_rng(int(seed))
         self.num_envs = int(cfg.env.num_envs)
-        self.dt = float(cfg.sim.dt) * int(cfg.control.decimation)
-        self.max_episode_length = int(math.ceil(cfg.env.episode_length_s / self.dt))
-        self._load_robot()
-        self._check_terms()
+        self.setup = RobotSetup.from_cfg(cfg)
+        self.physics_dt, self.control_dt = self.setup.physics_dt, self.setup.control_dt
+        self.max_episode_length = int(math.ceil(cfg.env.episode_length_s / self.control_dt))
+        self.robot = self.setup.robot
+        self.joint_names = list(self.setup.joint_names)
+        self.num_actions = self.num_dof = len(self.joint_names)
+        self._check_rewards()
         self._build_sim()
+        self.dr = DomainRandomization(cfg.domain_rand, self)
         self._build_chain()
         self._alloc_buffers()
-        domain_rand.apply_startup(self)
+        self.dr.on_startup()
         self._alloc_obs_and_pool()
         self._capture()
+        self.post = PostPhysics(self)
         self.reset()
-        self._capture_post()
+        self.post.setup()
+
+    @property
+    def dt(self) -> float:
+        """Policy step, s (legged_gym's name for ``control_dt``)."""
+        return self.control_dt
+
+    @property
+    def base_init_height(self) -> float:
+        """Base height the worlds start at, m."""
+        return self.setup.base_height
 
     # ------------------------------------------------------------------ construction
-    def _load_robot(self) -> None:
-        folder = ROBOTS_DIR / self.cfg.asset.robot
-        self.robot = load_robot_params(folder / "robot.toml")
-        params = load_actuator_params(folder / "actuators.toml")
-        if self.cfg.actuator.bound_mode is not None:
-            params = params.replace(bound_mode=self.cfg.actuator.bound_mode)
-        self.actuator_params = params
-        self.mjcf_path = folder / f"{self.robot.name}.xml"
-        self.joint_names = [f"{s}_{j}" for s in LEG_NAMES for j in JOINT_NAMES]
-        self.num_actions = self.num_dof = len(self.joint_names)
-        self.default_dof_pos_np = np.array([self.robot.default_angle(s, j) for s in LEG_NAMES for j in JOINT_NAMES])
-        lim = np.array([self.robot.joint_range(s, j) for s in LEG_NAMES for j in JOINT_NAMES])
-        self.dof_limits_np = lim
-        h = self.cfg.init_state.base_height
-        self.base_init_height = float(standing_height(self.robot) + 0.002 if h is None else h)
-
-    def _check_terms(self) -> None:
-        obs_cfg = self.cfg.observations
-        for group in ("policy", "critic"):
-            for name in getattr(obs_cfg, group):
-                if not hasattr(self, f"_obs_{name}"):
-                    raise ConfigError(f"observations.{group}: unknown term {name!r} (no method _obs_{name}; "
-                                      f"known: {sorted(self.observation_terms())})")
-        for name in self.cfg.noise.noise_scales:
-            if not hasattr(self, f"_obs_{name}"):
-                raise ConfigError(f"noise.noise_scales: unknown observation term {name!r}")
+    def _check_rewards(self) -> None:
         self.reward_scales = {}
         for name, scale in self.cfg.rewards.scales.items():
             if not hasattr(self, f"_reward_{name}"):
                 raise ConfigError(f"rewards.scales: no method _reward_{name} for reward {name!r} "
                                   f"(known: {sorted(self.reward_terms())})")
+            if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not math.isfinite(scale):
+                raise ConfigError(f"rewards.scales.{name}: expected a finite number, got {scale!r}")
             if scale != 0.0:
-                self.reward_scales[name] = float(scale) * self.dt
+                self.reward_scales[name] = float(scale) * self.control_dt
 
     @property
     def episode_length_buf(self) -> torch.Tensor:
         """Steps since each env's reset (N,). Assigning (rsl_rl's random initial lengths) copies in place,
-        so the captured CUDA graph keeps seeing the same buffer."""
+        so a captured graph keeps seeing the same buffer."""
         return self._episode_length_buf
 
     @episode_length_buf.setter
@@ -131,15 +126,15 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         return [n[8:] for n in dir(cls) if n.startswith("_reward_")]
 
     def _build_sim(self) -> None:
-        c = self.cfg
-        settings = SimSettings(dt=self.dt, substeps=int(c.control.decimation), solver=c.sim.solver,
+        c, s = self.cfg, self.setup
+        settings = SimSettings(control_dt=s.control_dt, substeps=s.decimation, solver=c.sim.solver,
                                iterations=c.sim.iterations, ls_iterations=c.sim.ls_iterations,
                                njmax=c.sim.njmax, nconmax=c.sim.nconmax, cone=c.sim.cone)
         ground_mu = c.domain_rand.friction_range[0] if c.domain_rand.randomize_friction else None
-        self.worlds = RobotWorlds(self.mjcf_path, self.num_envs, self.default_dof_pos_np, self.base_init_height,
-                                  settings, self.wp_device, tuple(c.asset.foot_bodies), ground_friction=ground_mu)
+        self.worlds = RobotWorlds(s.mjcf_path, self.num_envs, s.default_q, s.base_height, settings, self.wp_device,
+                                  tuple(c.asset.foot_bodies), ground_friction=ground_mu)
         if self.worlds.joint_names != self.joint_names:
-            raise ConfigError(f"asset: MJCF joint order {self.worlds.joint_names} differs from {self.joint_names}")
+            raise ConfigError(f"asset: Newton's joint order {self.worlds.joint_names} differs from {self.joint_names}")
         w = self.worlds
         self.joint_q = wp.to_torch(w.joint_q)            # (N, 7 + D) views into the Newton state
         self.joint_qd = wp.to_torch(w.joint_qd)          # (N, 6 + D)
@@ -152,40 +147,20 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         self.default_joint_q = wp.to_torch(w.default_state_q).view(self.num_envs, -1).clone()
 
     def _build_chain(self) -> None:
-        c = self.cfg
-        def per_joint(d: Any) -> tuple[float, ...]:
-            unknown = set(d) - set(JOINT_NAMES)
-            if unknown:
-                raise ConfigError(f"control.stiffness/damping: unknown joints {sorted(unknown)}")
-            return tuple(float(d[j]) for j in JOINT_NAMES)
-        scale = c.control.action_scale if c.control.control_type == "P" else c.control.torque_scale
-        chain_cfg = ChainConfig(model=c.actuator.model, control_type=c.control.control_type,
-                                clip_mode=c.actuator.clip_mode, elastic=c.actuator.elastic,
-                                apply_motor_error=bool(c.actuator.apply_motor_error),
-                                action_scale=(float(scale),) * 5, kp=per_joint(c.control.stiffness),
-                                kd=per_joint(c.control.damping), default_q=tuple(self.default_dof_pos_np))
-        self.chain = ActuatorChain(self.actuator_params, chain_cfg, self.num_envs, 2, self.wp_device)
-        self.chain_actions_wp = wp.zeros((self.num_envs, self.num_dof), dtype=float, device=self.wp_device)
-        self.applied_actions = wp.to_torch(self.chain_actions_wp)
+        self.chain = WarpChain(self.setup.spec, self.num_envs, self.wp_device, dt=self.physics_dt,
+                               max_action_delay=self.dr.max_action_delay)
         self.act = {name: wp.to_torch(buf) for name, buf in self.chain.buffers.items()}
-        pl = c.plant
-        self.plant = None
-        if pl.enabled:
-            self.plant = PlantEffects(self.chain, pl.deadband, pl.coulomb, pl.viscous)
         self.act_penalty = wp.to_torch(self.chain.penalty)
+        self.chain_lam, self.chain_K = wp.to_torch(self.chain.lam), wp.to_torch(self.chain.K)
+        self.nonfinite_actions = wp.to_torch(self.chain.nonfinite_actions)
 
     def _alloc_buffers(self) -> None:
         n, d, dev = self.num_envs, self.num_dof, self.device
         z = lambda *s: torch.zeros(*s, device=dev)
         self.actions, self.last_actions = z(n, d), z(n, d)
+        self._actions_wp = wp.from_torch(self.actions)
         self.last_dof_vel = z(n, d)
-        lo, hi = self.cfg.domain_rand.action_delay_range
-        self.max_delay = int(hi) + (int(self.cfg.plant.extra_delay_steps) if self.cfg.plant.enabled else 0)
-        self.action_hist = z(n, self.max_delay + 1, d)   # ring buffer, newest at _hist_ptr
-        self._hist_ptr = 0
-        self.action_delay = torch.zeros(n, dtype=torch.long, device=dev)
         self._actions_in = z(n, d)
-        self.env_ids = torch.arange(n, device=dev)
         self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=dev)
         self.reset_buf = torch.ones(n, dtype=torch.bool, device=dev)
         self.time_out_buf = torch.zeros(n, dtype=torch.bool, device=dev)
@@ -198,8 +173,9 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         self.world_mask = torch.zeros(n + 1, dtype=torch.bool, device=dev)
         self.world_mask_wp = wp.from_torch(self.world_mask, dtype=wp.bool)
         self.chain_mask = torch.zeros(n, dtype=torch.int32, device=dev)
-        self.default_dof_pos = torch.tensor(self.default_dof_pos_np, dtype=torch.float32, device=dev)
-        self.dof_pos_limits = torch.tensor(self.dof_limits_np, dtype=torch.float32, device=dev)
+        s = self.setup
+        self.default_dof_pos = torch.tensor(s.default_q, dtype=torch.float32, device=dev)
+        self.dof_pos_limits = torch.tensor(s.joint_limits, dtype=torch.float32, device=dev)
         mid = self.dof_pos_limits.mean(1)
         half = (self.dof_pos_limits[:, 1] - self.dof_pos_limits[:, 0]) * 0.5 * self.cfg.rewards.soft_dof_pos_limit
         self.soft_dof_pos_limits = torch.stack([mid - half, mid + half], dim=1)
@@ -208,6 +184,7 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         self._base_vel_noise = torch.tensor([init.base_lin_vel_noise] * 3 + [init.base_ang_vel_noise] * 3, device=dev)
         self.common_step_counter = 0
         self.bad_state_count = torch.zeros((), device=dev)
+        self.nonfinite_action_steps = torch.zeros((), device=dev)  # env-steps whose action had a non-finite entry
         # derived state (written in place by _update_state)
         q, qd = self.joint_q, self.joint_qd
         self.base_pos, self.base_quat = q[:, :3], q[:, 3:7]
@@ -216,118 +193,49 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         self.roll, self.pitch = z(n), z(n)
         self.foot_pos = z(n, len(self.foot_body_ids), 3)
         self._foot_ids = torch.tensor(self.foot_body_ids, dtype=torch.long, device=dev)
-        # index tensors used inside the (graph-captured) step: no host lists there
+        # index tensors used inside the step: no host lists there
         names = self.joint_names
-        tendon = [i for i, st in enumerate(self.actuator_params.tendon_stage) if st > 0]
+        tendon = [i for i in range(s.spec.M) if s.spec.tendon[i]]
         self.idx = {"hip_roll_yaw": torch.tensor([i for i, nm in enumerate(names) if nm.endswith(("hip_roll", "hip_yaw"))],
                                                  device=dev),
-                    "tendon": torch.tensor(tendon, device=dev)}  # tendon joints of the first leg
+                    "tendon": torch.tensor(tendon, dtype=torch.long, device=dev)}  # tendon joints of the first leg
         self.foot_contact = torch.zeros(n, self.worlds.num_feet, dtype=torch.bool, device=dev)
         self.extras: dict[str, Any] = {"episode": {f"rew_{k}": torch.zeros((), device=dev) for k in self.episode_sums},
-                                       "log": {"/sim/bad_state_resets": self.bad_state_count},
+                                       "log": {"/sim/bad_state_resets": self.bad_state_count,
+                                               "/actuator/nonfinite_action_steps": self.nonfinite_action_steps},
                                        "time_outs": self.time_out_buf}
         self._update_state()
 
     def _alloc_obs_and_pool(self) -> None:
         """Random pool layout and observation buffers (needs the obs terms' widths)."""
         n, d, dev = self.num_envs, self.num_dof, self.device
-        z = lambda *s: torch.zeros(*s, device=dev)
+        self.obs = obs_layout(self, self.cfg.observations)
         self.pool = RandomPool(n, dev, self.generator)
-        for name, width in (("reset_q", d), ("reset_z", 1), ("reset_qd", 6 + d), ("dr_strength", d), ("dr_lam", d),
-                            ("dr_K", 1), ("dr_eps", 1), ("dr_delay", 1), ("push", 2)):
+        for name, width in (("reset_q", d), ("reset_z", 1), ("reset_qd", 6 + d)):
             self.pool.reserve(name, width)
-        widths = {}
-        for group in ("policy", "critic"):
-            widths[group] = 0
-            for name in getattr(self.cfg.observations, group):
-                w = int(getattr(self, f"_obs_{name}")().shape[1])
-                widths[group] += w
-                if group == "policy":
-                    self.pool.reserve(f"noise_{name}", w)
+        self.dr.reserve(self.pool, d)
+        for name in self.obs.groups["policy"]:
+            self.pool.reserve(f"noise_{name}", self.obs.width[name])
         self.pool.finalize()
-        self.obs_buf = TensorDict({g: z(n, w) for g, w in widths.items()}, batch_size=[n], device=dev)
-        self._obs_out = {g: self.obs_buf[g] for g in widths}  # the TensorDict's own tensors, written in place
-        self._post_torch_fn, self._post_obs_fn = self._post_torch, self._post_obs
-        self.post_compiled = False  # True once torch.compile'd post-physics functions are in use
+        z = lambda *s: torch.zeros(*s, device=dev)
+        self.obs_buf = TensorDict({g: z(n, self.obs.group_width(g)) for g in self.obs.groups}, batch_size=[n],
+                                  device=dev)
+        self._obs_out = {g: self.obs_buf[g] for g in self.obs.groups}  # the TensorDict's own tensors
 
     # ------------------------------------------------------------------ physics
     def _physics(self) -> None:
-        chain, w, plant = self.chain, self.worlds, self.plant
-
-        def actuate() -> None:
-            chain.step(w.q, w.qd, self.chain_actions_wp, w.joint_f)
-            if plant is not None:
-                plant.step(chain.buffers["tau_m"], w.qd, chain.buffers["tau_j"], w.joint_f)
-
-        w.step(actuate)
+        chain, w = self.chain, self.worlds
+        chain.action_stage(self._actions_wp)
+        w.step(lambda: chain.step(w.q, w.qd, chain.delayed_actions, w.joint_f))
 
     def _capture(self) -> None:
         self.graph = None
-        self._physics()  # warm-up: compiles kernels and sizes solver buffers
+        self._physics()  # warm-up: compiles kernels and sizes solver buffers (reset() undoes its state)
         use_graph = bool(self.cfg.sim.use_cuda_graph) and (self.wp_device.is_cuda or self.cfg.sim.solver == "mujoco")
         if use_graph:
             with wp.ScopedCapture(device=self.wp_device) as cap:
                 self._physics()
             self.graph = cap.graph
-
-    def _capture_post(self) -> None:
-        """Optionally compile (``sim.compile_post_physics``: torch.compile fuses the post-physics torch work
-        into a few kernels) and capture (``sim.graph_post_physics``, CUDA) the post-physics step. Warm-up
-        runs change nothing the caller can see: the state is restored afterwards."""
-        self.post_graph, self._post_graph_parts = None, None
-        want_graph = self.wp_device.is_cuda and bool(self.cfg.sim.graph_post_physics)
-        comp = self.cfg.sim.compile_post_physics
-        if comp not in (True, False, "auto"):
-            raise ConfigError(f"sim.compile_post_physics: expected True, False or 'auto', got {comp!r}")
-        want_compile = comp is True or (comp == "auto" and self.wp_device.is_cuda)
-        if not (want_graph or want_compile):
-            return
-        saved = self._snapshot()
-        if want_compile:
-            self._compile_post()
-        if want_graph:
-            try:
-                self._capture_post_graphs()
-            except Exception as exc:  # pragma: no cover - CUDA only
-                print(f"[env] post-physics CUDA graph capture failed ({exc!r}); running it eagerly")
-                self.post_graph, self._post_graph_parts = None, None
-        self._restore(saved)
-
-    def _capture_post_graphs(self) -> None:
-        """One torch CUDA graph of the whole post-physics step, or (``sim.graph_warp_resets`` False) two
-        graphs around the Warp resets, which then run eagerly between them."""
-        stream = torch.cuda.current_stream()
-        for _ in range(2):  # warm-up on the capture stream
-            self._post_physics()
-        if self.cfg.sim.graph_warp_resets:
-            graph = torch.cuda.CUDAGraph()
-            with torch.cuda.graph(graph, stream=stream):
-                self._post_physics()
-            self.post_graph = graph
-            return
-        parts = []
-        for fn in (self._post_torch_fn, self._post_obs_fn):
-            g = torch.cuda.CUDAGraph()
-            with torch.cuda.graph(g, stream=stream):
-                fn()
-            parts.append(g)
-        self.post_graph, self._post_graph_parts = parts[0], tuple(parts)
-
-    def _compile_post(self) -> None:
-        """torch.compile the two torch-only parts of the post-physics step; falls back to eager (with one
-        printed line) when the compiler is not usable here."""
-        try:
-            a = torch.compile(self._post_torch, dynamic=False)
-            b = torch.compile(self._post_obs, dynamic=False)
-            a()
-            self._reset_warp(self.reset_buf)
-            b()
-        except Exception as exc:  # no compiler / backend on this machine
-            print(f"[env] torch.compile of the post-physics step failed ({type(exc).__name__}: "
-                  f"{str(exc).splitlines()[0] if str(exc) else ''}); running it uncompiled")
-            return
-        self._post_torch_fn, self._post_obs_fn = a, b
-        self.post_compiled = True
 
     def _snapshot(self) -> dict[str, torch.Tensor]:
         return {"q": self.joint_q.clone(), "qd": self.joint_qd.clone(), "len": self.episode_length_buf.clone()}
@@ -342,7 +250,18 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
                 v.zero_()
         self.finished_once.zero_()
         self.bad_state_count.zero_()
+        self.nonfinite_action_steps.zero_()
         self.reset()
+
+    @property
+    def post_graph(self) -> Any:
+        """The captured post-physics CUDA graph (None: not captured)."""
+        return self.post.graph
+
+    @property
+    def post_compiled(self) -> bool:
+        """Whether the post-physics torch work runs torch.compile'd."""
+        return self.post.compiled
 
     def simulate(self) -> None:
         """One control step of physics (graph replay when captured)."""
@@ -366,28 +285,17 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         """The phases of ``step`` in order, as (name, callable); ``step`` runs exactly these (profilers time
         them one by one). The last returns step's result."""
         return [("pre", lambda: self._step_pre(actions)), ("physics", self._step_physics),
-                ("post", self._step_post), ("outputs", self._step_outputs)]
+                ("post", self.post.run), ("outputs", self._step_outputs)]
 
     def _step_pre(self, actions: torch.Tensor) -> None:
         self.pool.refresh()
         self._actions_in.copy_(actions)
-        domain_rand.push(self)
+        self.dr.on_step(self.common_step_counter)
         self._pre_physics()
 
     def _step_physics(self) -> None:
         self.simulate()
         self.common_step_counter += 1
-
-    def _step_post(self) -> None:
-        if self._post_graph_parts is not None:
-            a, b = self._post_graph_parts
-            a.replay()
-            self._reset_warp(self.reset_buf)
-            b.replay()
-        elif self.post_graph is not None:
-            self.post_graph.replay()
-        else:
-            self._post_physics()
 
     def _step_outputs(self) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         # copies: the env reuses its buffers in place next step, while rsl_rl keeps references
@@ -395,22 +303,18 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         return self.obs_buf.clone(), self.rew_buf.clone(), self.reset_buf.clone(), self.extras
 
     def _pre_physics(self) -> None:
-        """Clip the actions, push them into the delay ring buffer and pick each env's delayed action."""
+        """Clip the actions; a non-finite entry becomes 0 (the default pose for P control, no torque for T:
+        the safe command when the policy's output is broken) and the env-step is counted."""
         clip = float(self.cfg.control.clip_actions)
-        h = self.max_delay + 1
         self.last_actions.copy_(self.actions)
-        torch.clamp(self._actions_in, -clip, clip, out=self.actions)
-        self.action_hist[:, self._hist_ptr] = self.actions
-        idx = torch.remainder(self._hist_ptr - self.action_delay, h)
-        self.applied_actions.copy_(self.action_hist[self.env_ids, idx])
-        self._hist_ptr = (self._hist_ptr + 1) % h
+        bad = ~torch.isfinite(self._actions_in)
+        self.nonfinite_action_steps += bad.any(1).sum()
+        torch.clamp(torch.where(bad, 0.0, self._actions_in), -clip, clip, out=self.actions)
         self.last_dof_vel.copy_(self.dof_vel)
 
     def _post_physics(self) -> None:
         """Torch part (state, terminations, rewards, reset writes) -> Warp resets -> observations."""
-        self._post_torch_fn()
-        self._reset_warp(self.reset_buf)
-        self._post_obs_fn()
+        self.post.run_eager()
 
     def _post_torch(self) -> None:
         self._episode_length_buf.add_(1)
@@ -498,32 +402,27 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         self.chain_mask.copy_(mask.to(torch.int32))
         for buf in (self.actions, self.last_actions, self.last_dof_vel):
             buf.masked_fill_(m, 0.0)
-        self.action_hist.masked_fill_(mask[:, None, None], 0.0)
         self._episode_length_buf.masked_fill_(mask, 0)
-        domain_rand.resample_on_reset(self, mask)
+        self.dr.on_reset(mask)
 
     def _reset_warp(self, mask: torch.Tensor) -> None:
         """The Warp part of a reset (after ``_reset_torch`` wrote the masks): solver buffers and forward
-        kinematics of the masked worlds, the actuator chain's state."""
+        kinematics of the masked worlds, the actuator chain's memory (torque, effect states, action delay)."""
         self.worlds.reset_worlds(self.world_mask_wp)
         self.chain.reset(self.chain_mask)
 
     # ------------------------------------------------------------------ observations
     def _compute_observations(self) -> None:
-        clip = float(self.cfg.normalization.clip_observations)
-        for group in ("policy", "critic"):
+        o = self.obs
+        noisy = o.add_noise and o.noise_level > 0.0
+        for group, names in o.groups.items():
             terms = []
-            for name in getattr(self.cfg.observations, group):
+            for name in names:
                 t = getattr(self, f"_obs_{name}")()
-                if group == "policy":
-                    t = self._add_noise(name, t)
+                if group == "policy" and noisy and o.noise[name] > 0.0:
+                    t = t + (o.noise[name] * o.noise_level) * self.pool.sym(f"noise_{name}")
+                if o.scale[name] != 1.0:
+                    t = t * o.scale[name]
                 terms.append(t)
-            out = torch.nan_to_num(torch.cat(terms, dim=1), nan=0.0, posinf=clip, neginf=-clip)
-            self._obs_out[group].copy_(out.clamp(-clip, clip))
-
-    def _add_noise(self, name: str, t: torch.Tensor) -> torch.Tensor:
-        nz = self.cfg.noise
-        if not nz.add_noise or name not in nz.noise_scales:
-            return t
-        scale = float(nz.noise_scales[name]) * float(nz.noise_level) * self._obs_scale(name)
-        return t + scale * self.pool.sym(f"noise_{name}")
+            out = torch.nan_to_num(torch.cat(terms, dim=1), nan=0.0, posinf=o.clip, neginf=-o.clip)
+            self._obs_out[group].copy_(out.clamp(-o.clip, o.clip))

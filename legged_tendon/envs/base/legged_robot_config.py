@@ -33,7 +33,7 @@ class LeggedRobotCfg(BaseConfig):
                      "ankle_pitch": 150.0}   # joint-space impedance realised by the motors, N*m/rad
         damping = {"hip_pitch": 6.0, "hip_roll": 6.0, "hip_yaw": 3.0, "knee_pitch": 6.0,
                    "ankle_pitch": 3.0}      # N*m*s/rad
-        decimation = 4                   # physics substeps per policy step
+        decimation = 4                   # physics substeps per policy step (integer)
         clip_actions = 5.0
 
     class asset:
@@ -45,23 +45,13 @@ class LeggedRobotCfg(BaseConfig):
         max_base_vel = 15.0              # m/s
 
     class actuator:
+        file = None                      # actuator parameter file (None: the robot's actuators.toml); its
+                                         # [[effects]] are simulated (a fitted file, or a "plant" file)
         model = "coupled"                # "coupled" (tendon chain) or "direct" (joint torques)
         clip_mode = None                 # None = robot's bound mode; "static" = peak torque only
         elastic = "residual"             # simulated tendon stretch: none | stretch | residual
         apply_motor_error = True         # apply the lambda attenuation in the simulator
         bound_mode = None                # override the robot file's bound mode (paper, power_conserving, dc_motor)
-
-    class plant:
-        # hidden effects of a "plant" that differs from the training model (transfer tests); zeros = none.
-        # Same equations as the workbench's effects (kernels/plant_effects_ref.py; fitted effects map
-        # back with legged_tendon.sysid.to_env). deadband/coulomb/viscous: a scalar (every joint) or
-        # one value per joint of all legs (left leg then right).
-        enabled = False
-        deadband = 0.0                   # N*m, motor-side dead zone on the clipped command (dead_zone)
-        coulomb = 0.0                    # N*m, joint Coulomb friction, tanh(qd / 0.05 rad/s) (coulomb_viscous F_c)
-        viscous = 0.0                    # N*m*s/rad, joint viscous friction (coulomb_viscous b)
-        extra_delay_steps = 0            # policy steps of actuation delay added to domain_rand's
-        stiffness_scale = 1.0            # true tendon stiffness / nominal, all tendons (tendon_stiffness s)
 
     class domain_rand:
         randomize_friction = True
@@ -78,7 +68,7 @@ class LeggedRobotCfg(BaseConfig):
         stiffness_scale_range = (0.8, 1.2)  # K_true / K_nominal
         randomize_epsilon = False
         epsilon_range = (0.01, 0.1)      # rad/s
-        action_delay_range = (0, 1)      # policy steps, inclusive
+        action_delay_range = (0, 1)      # control steps, inclusive (the actuator's first stage)
 
     class rewards:
         class scales:
@@ -95,28 +85,22 @@ class LeggedRobotCfg(BaseConfig):
         policy = ("base_ang_vel", "projected_gravity", "dof_pos", "dof_vel", "actions")
         critic = ("base_lin_vel", "base_ang_vel", "projected_gravity", "dof_pos", "dof_vel", "actions",
                   "base_height", "foot_contact")
-
-    class normalization:
-        class obs_scales:
-            lin_vel = 2.0
-            ang_vel = 0.25
-            dof_pos = 1.0
+        clip = 100.0                     # every observation is clipped to +-clip (after scaling)
+        add_noise = True                 # uniform noise on the policy group
+        noise_level = 1.0                # multiplies every term's noise
+        class scales:                    # term -> factor (the term's SI value times this; default 1)
+            base_lin_vel = 2.0
+            base_ang_vel = 0.25
             dof_vel = 0.05
-            height = 1.0
-            force = 0.002
-        clip_observations = 100.0
-
-    class noise:
-        add_noise = True
-        noise_level = 1.0
-        class noise_scales:
+            foot_force = 0.002
+        class noise:                     # term -> half width of the uniform noise, in the term's SI units
             dof_pos = 0.01
             dof_vel = 1.5
             base_ang_vel = 0.2
             projected_gravity = 0.05
 
     class sim:
-        dt = 0.005                       # physics substep, s (control period = dt * decimation)
+        physics_dt = 0.005               # physics substep, s (control period control_dt = physics_dt * decimation)
         solver = "mujoco"                # mujoco | featherstone | xpbd
         iterations = 10
         ls_iterations = 10

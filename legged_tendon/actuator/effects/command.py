@@ -1,44 +1,67 @@
 """Effects on the motor command (motor columns): delay and lag of the command (stage "command", before
 the controller's clip) and the driver's dead band (stage "motor", on the clipped command the driver
-receives; the simulator's plant has the same dead zone, ``kernels.plant_effects_ref``)."""
+receives)."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+import warp as wp
 from scipy.signal import lfilter
 
-from legged_tendon.sysid.effects.base import Effect, Evidence, Param
-from legged_tendon.sysid.evidence import binned, ccf
+from legged_tendon.actuator.effects.base import Effect, Param
+from legged_tendon.actuator.effects.context import ChainCtx
+
+DELAY_MAX = 0.05  # s, upper bound of the delay parameter (sizes the Warp delay line)
+_DELAY_MAX = wp.constant(DELAY_MAX)
 
 
-def _peak_lag(lags: np.ndarray, rho: np.ndarray) -> float:
-    """Lag of the maximum of rho with parabolic sub-sample interpolation (samples)."""
-    k = int(np.argmax(rho))
-    if 0 < k < rho.size - 1:
-        a, b, c = rho[k - 1], rho[k], rho[k + 1]
-        den = a - 2 * b + c
-        return float(lags[k] + (0.5 * (a - c) / den if den != 0 else 0.0))
-    return float(lags[k])
+def delay_line_length(dt: float) -> int:
+    """Samples the Warp delay line holds at chain step ``dt`` (s): enough for DELAY_MAX plus interpolation."""
+    return int(math.ceil(DELAY_MAX / dt - 1e-9)) + 2
 
 
-def _ccf_evidence(view, joint: int, what: str) -> Evidence | None:
-    if not view.has("tau_m"):
-        return None
-    dt = view.inputs.dt
-    r = view.r("tau_m", joint)
-    y = r + view.x(view.signals.tau_m, joint)
-    u = view.x(view.inputs.tau_cmd, joint)
-    maxlag = max(5, round(0.04 / dt))
-    lags, rho = ccf(r, u, maxlag)
-    lags_y, rho_y = ccf(y, u, maxlag)
-    _, rho_d = ccf(r, np.gradient(u), 0)
-    lag_ms = _peak_lag(lags_y, rho_y) * dt * 1e3
-    text = (f"measured tau_m[{view.inputs.joint_names[joint]}] follows the command with a lag of {lag_ms:.1f} ms "
-            f"(peak of their cross-correlation; the model has none); the residual correlates with the command's rate "
-            f"of change, rho = {rho_d[0]:+.2f} (a {what} makes it negative)")
-    return Evidence("corr(r, du/dt)", float(rho_d[0]), text,
-                    {"kind": "ccf", "x": lags * dt * 1e3, "y": rho, "xlabel": "lag k (ms)",
-                     "ylabel": "corr(residual[t], command[t - k])", "band": 1.96 / np.sqrt(r.shape[0])})
+@wp.func
+def delay_wp(c: ChainCtx, env: int, leg: int, col: int, slot: int):
+    """u'(t) = u(t - d), linear interpolation; state: [write index, started, delay line ...]."""
+    H = int(wp.ceil(_DELAY_MAX / c.dt - 1.0e-9)) + 2
+    x = c.u[env, col]
+    if c.state[env, slot, 1] == 0.0:  # first step after a reset: the past holds the first command
+        for h in range(H):
+            c.state[env, slot, 2 + h] = x
+        c.state[env, slot, 0] = 0.0
+        c.state[env, slot, 1] = 1.0
+    p = int(c.state[env, slot, 0])
+    c.state[env, slot, 2 + p] = x
+    shift = c.theta[env, slot, 0] / c.dt
+    n0 = int(wp.floor(shift))
+    f = shift - float(n0)
+    i0 = (p - n0 + 2 * H) % H
+    i1 = (p - n0 - 1 + 2 * H) % H
+    c.u[env, col] = (1.0 - f) * c.state[env, slot, 2 + i0] + f * c.state[env, slot, 2 + i1]
+    c.state[env, slot, 0] = float((p + 1) % H)
+
+
+@wp.func
+def motor_lag_wp(c: ChainCtx, env: int, leg: int, col: int, slot: int):
+    """u'[t] = a u'[t-1] + (1 - a) u[t], a = T_m / (T_m + dt); steady start; state: [u'[t-1], started]."""
+    x = c.u[env, col]
+    tm = c.theta[env, slot, 0]
+    a = tm / (tm + c.dt)
+    y = x
+    if c.state[env, slot, 1] != 0.0:
+        y = a * c.state[env, slot, 0] + (1.0 - a) * x
+    c.state[env, slot, 0] = y
+    c.state[env, slot, 1] = 1.0
+    c.u[env, col] = y
+
+
+@wp.func
+def dead_zone_wp(c: ChainCtx, env: int, leg: int, col: int, slot: int):
+    """u' = sign(u) max(|u| - delta, 0)."""
+    x = c.u[env, col]
+    c.u[env, col] = wp.sign(x) * wp.max(wp.abs(x) - c.theta[env, slot, 0], 0.0)
 
 
 class Delay(Effect):
@@ -48,10 +71,14 @@ class Delay(Effect):
     title = "pure delay"
     stages = ("command",)
     index = "motor"
-    params = (Param("d", "s", 0.0, 0.05, 0.0, ((0.004, 0.02),), doc="command transport delay"),)
+    params = (Param("d", "s", 0.0, DELAY_MAX, 0.0, ((0.004, 0.02),), doc="command transport delay"),)
     channels = ("tau_m", "tau_j", "enc_err")
     description = ("The motor applies the command d seconds late (bus and driver latency): u'(t) = u(t - d), "
                    "fractional delays by linear interpolation; the first sample is held before the log starts.")
+    warp = {"command": delay_wp}
+
+    def state_size(self, dt: float) -> int:
+        return 2 + delay_line_length(dt)
 
     def apply(self, stage, sig, theta, joint, inputs):
         x = sig.u[:, :, joint]
@@ -62,9 +89,6 @@ class Delay(Effect):
         f = idx - i0
         rows = np.arange(C)[:, None]
         sig.u[:, :, joint] = (1.0 - f) * x[rows, i0] + f * x[rows, i0 + 1]
-
-    def signature(self, view, joint):
-        return _ccf_evidence(view, joint, "delay")
 
 
 class MotorLag(Effect):
@@ -80,6 +104,8 @@ class MotorLag(Effect):
                    "constant T_m, discretised with backward Euler (stable, exact at T_m = 0 and differentiable "
                    "there): u'[t] = a u'[t-1] + (1 - a) u[t], a = T_m / (T_m + dt), starting in steady state on "
                    "the first command.")
+    warp = {"command": motor_lag_wp}
+    state_floats = 2
 
     def apply(self, stage, sig, theta, joint, inputs):
         x = sig.u[:, :, joint]
@@ -94,15 +120,12 @@ class MotorLag(Effect):
             out[c] = lfilter([1.0 - a], [1.0, -a], x[c], zi=[a * x[c, 0]])[0]
         sig.u[:, :, joint] = out
 
-    def signature(self, view, joint):
-        return _ccf_evidence(view, joint, "lag")
-
 
 class DeadZone(Effect):
     """Dead band of the motor driver: commands below delta are not applied, larger ones reduced by it.
 
     It acts on the command after the controller's clip (the driver receives the clipped command) and
-    before the (1 - lambda) attenuation, as the simulator's plant does."""
+    before the motor strength and the (1 - lambda) attenuation."""
 
     name = "dead_zone"
     title = "driver dead zone"
@@ -112,20 +135,9 @@ class DeadZone(Effect):
     channels = ("tau_m", "tau_j", "enc_err")
     description = ("The driver ignores small commands (PWM dead time, deadband): u' = sign(u) max(|u| - delta, 0) "
                    "on the clipped command it receives.")
+    warp = {"motor": dead_zone_wp}
 
     def apply(self, stage, sig, theta, joint, inputs):
         x = sig.u[:, :, joint]
         delta = theta[:, 0][:, None]
         sig.u[:, :, joint] = np.sign(x) * np.maximum(np.abs(x) - delta, 0.0)
-
-    def signature(self, view, joint):
-        if not view.has("tau_m"):
-            return None
-        r = view.r("tau_m", joint)
-        u = view.x(view.inputs.tau_cmd, joint)
-        b = binned(u, r)
-        slope = float(np.mean(np.sign(u) * r))
-        text = (f"residual of tau_m[{view.inputs.joint_names[joint]}] opposes the command's sign "
-                f"(mean r*sign(u) = {slope:+.3g} N*m; a dead band gives a negative value)")
-        return Evidence("mean r sign(u)", slope, text,
-                        {"kind": "binned", **b, "xlabel": "command u (N*m)", "ylabel": "mean residual tau_m (N*m)"})

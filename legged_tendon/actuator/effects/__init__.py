@@ -1,4 +1,5 @@
-"""The effect library: physical effects as composable pieces of the actuator chain.
+"""The effect library: physical effects as composable pieces of the actuator chain, each with a NumPy
+stage (the workbench) and a Warp stage (the simulator).
 
 Built-in effects (name: stage, column kind):
 
@@ -21,17 +22,17 @@ tendon_slack               encoder       motor   s_len (m)
 backlash                   encoder       motor   b (rad)
 =========================  ============  ======  ===========================================
 
-Register your own with :func:`register_effect` (see :mod:`legged_tendon.sysid.effects.registry`).
+Register your own with :func:`register_effect` (see :mod:`legged_tendon.actuator.effects.registry`).
 """
 
-from legged_tendon.sysid.effects.base import STAGES, Effect, EffectError, EffectInstance, Evidence, Param
-from legged_tendon.sysid.effects.command import DeadZone, Delay, MotorLag
-from legged_tendon.sysid.effects.friction import CoulombViscous, Stribeck
-from legged_tendon.sysid.effects.registry import effect_names, get_effect, register_effect, unregister_effect
-from legged_tendon.sysid.effects.saturation import CurrentSaturation, TorqueSpeedSaturation
-from legged_tendon.sysid.effects.sensor import SensorOffsetScale
-from legged_tendon.sysid.effects.tendon import Backlash, TendonSlack, TendonStiffness
-from legged_tendon.sysid.effects.transmission import AsymmetricEfficiency, CapstanFriction, CouplingError
+from legged_tendon.actuator.effects.base import STAGES, Effect, EffectError, EffectInstance, Param
+from legged_tendon.actuator.effects.command import DeadZone, Delay, MotorLag
+from legged_tendon.actuator.effects.friction import CoulombViscous, Stribeck
+from legged_tendon.actuator.effects.registry import effect_names, get_effect, register_effect, unregister_effect
+from legged_tendon.actuator.effects.saturation import CurrentSaturation, TorqueSpeedSaturation
+from legged_tendon.actuator.effects.sensor import SensorOffsetScale
+from legged_tendon.actuator.effects.tendon import Backlash, TendonSlack, TendonStiffness
+from legged_tendon.actuator.effects.transmission import AsymmetricEfficiency, CapstanFriction, CouplingError
 
 BUILTIN = (Delay, MotorLag, DeadZone, CurrentSaturation, TorqueSpeedSaturation, CouplingError,
            AsymmetricEfficiency, CapstanFriction, CoulombViscous, Stribeck, SensorOffsetScale, TendonStiffness,
@@ -40,5 +41,5 @@ for _cls in BUILTIN:
     if _cls.name not in effect_names():
         register_effect(_cls)
 
-__all__ = ["BUILTIN", "STAGES", "Effect", "EffectError", "EffectInstance", "Evidence", "Param", "effect_names",
+__all__ = ["BUILTIN", "STAGES", "Effect", "EffectError", "EffectInstance", "Param", "effect_names",
            "get_effect", "register_effect", "unregister_effect"]

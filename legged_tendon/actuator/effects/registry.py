@@ -1,6 +1,6 @@
 """The effect registry: the extension point for user effects.
 
-    from legged_tendon.sysid.effects import Effect, Param, register_effect
+    from legged_tendon.actuator.effects import Effect, Param, register_effect
 
     @register_effect
     class MotorCogging(Effect):
@@ -11,16 +11,19 @@
         channels = ("tau_m", "tau_j", "enc_err")
 
         def apply(self, stage, sig, theta, joint, inputs):
-            ...  # change sig.u[:, :, joint] for the C rows of theta
+            ...  # NumPy: change sig.u[:, :, joint] for the C rows of theta
 
-Registered effects take part in diagnosis, refit, generation and export like the built-in ones.
+        warp = {"motor": motor_cogging_wp}  # optional: a @wp.func per stage makes it simulatable
+
+Registered effects take part in diagnosis, refit, generation and export like the built-in ones, and in
+the simulator when they have Warp stages (docs/workbench.md, "Adding your own effect").
 """
 
 from __future__ import annotations
 
 from typing import TypeVar
 
-from legged_tendon.sysid.effects.base import Effect, EffectError
+from legged_tendon.actuator.effects.base import Effect, EffectError
 
 _REGISTRY: dict[str, Effect] = {}
 

@@ -52,7 +52,7 @@ def record_crouch_log(seconds: float = 3.0, strength: float = 0.9, amplitude: fl
     env, cfg = make_env(task, o, device=device, seed=seed)
     if cfg.control.control_type != "P":
         raise ValueError(f"record_crouch_log: task {task!r} is not position controlled")
-    env.chain_strength.fill_(float(strength))
+    env.chain.strength.fill_(float(strength))
     scale = float(cfg.control.action_scale)
     crouch = torch.tensor(CROUCH * 2, device=env.device)
     ankle = torch.tensor((0.0, 0.0, 0.0, 0.0, 1.0) * 2, device=env.device)

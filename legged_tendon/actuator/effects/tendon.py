@@ -7,11 +7,45 @@ They change what the motor encoders read relative to the joint encoders, enc = t
 from __future__ import annotations
 
 import numpy as np
+import warp as wp
 
-from legged_tendon.sysid.effects.base import Effect, Evidence, Param
-from legged_tendon.sysid.evidence import binned, event_locked, regress, reversals
+from legged_tendon.actuator.effects.base import Effect, Param
+from legged_tendon.actuator.effects.context import ChainCtx
 
 BACKLASH_GAIN = 5.0  # the motor crosses the gap while the drum moves b / BACKLASH_GAIN after a reversal
+SLACK_WIDTH = 0.01  # tau_w = SLACK_WIDTH * motor peak torque: how fast the slack switches sides
+_BACKLASH_GAIN = wp.constant(BACKLASH_GAIN)
+_SLACK_WIDTH = wp.constant(SLACK_WIDTH)
+
+
+@wp.func
+def tendon_stiffness_wp(c: ChainCtx, env: int, leg: int, col: int, slot: int):
+    r = c.r_m[col]
+    c.enc[env, col] = c.enc[env, col] + (1.0 / c.theta[env, slot, 0] - 1.0) / (c.K0 * r * r) * c.tau_prev[env, col]
+
+
+@wp.func
+def tendon_slack_wp(c: ChainCtx, env: int, leg: int, col: int, slot: int):
+    tw = _SLACK_WIDTH * c.peak_m[col]
+    c.enc[env, col] = c.enc[env, col] + c.theta[env, slot, 0] / c.r_m[col] * wp.tanh(c.tau_prev[env, col] / tw)
+
+
+@wp.func
+def backlash_wp(c: ChainCtx, env: int, leg: int, col: int, slot: int):
+    """Play operator on the drum position y = (A^T q)[col]; state: [offset, previous y, started]."""
+    i = col - leg * c.M
+    y = float(0.0)
+    for j in range(c.M):
+        y += c.A[leg, j, i] * c.q[env, leg * c.M + j]
+    if c.state[env, slot, 2] == 0.0:
+        c.state[env, slot, 0] = 0.0
+        c.state[env, slot, 1] = y
+        c.state[env, slot, 2] = 1.0
+    half = 0.5 * c.theta[env, slot, 0]
+    o = wp.clamp(c.state[env, slot, 0] + _BACKLASH_GAIN * (y - c.state[env, slot, 1]), -half, half)
+    c.state[env, slot, 0] = o
+    c.state[env, slot, 1] = y
+    c.enc[env, col] = c.enc[env, col] + o
 
 
 class TendonStiffness(Effect):
@@ -23,6 +57,7 @@ class TendonStiffness(Effect):
     index = "motor"
     params = (Param("s", "1", 0.2, 5.0, 1.0, ((0.6, 0.85), (1.25, 1.6)), doc="true / nominal tendon stiffness"),)
     channels = ("enc_err",)
+    warp = {"encoder": tendon_stiffness_wp}
     description = ("The tendon of motor i stretches by tau_m / (s K r_m^2) (motor side) instead of "
                    "tau_m / (K r_m^2): the encoders read an extra (1/s - 1) tau_m / (K r_m^2). Tendon motors only.")
 
@@ -33,18 +68,6 @@ class TendonStiffness(Effect):
         c = (1.0 / theta[:, 0][:, None] - 1.0) / (inputs.K * inputs.r_m[joint] ** 2)
         sig.enc[:, :, joint] += c * sig.tau_m_prev[:, :, joint]
 
-    def signature(self, view, joint):
-        if not view.has("enc_err"):
-            return None
-        r = view.r("enc_err", joint)
-        tau = view.x(view.signals.tau_m_prev, joint)
-        slope = float(regress(r, [tau, np.ones_like(tau)])[0])
-        nominal = 1.0 / (view.inputs.K * view.inputs.r_m[joint] ** 2)
-        text = (f"encoder residual of motor {view.inputs.joint_names[joint]} is proportional to its torque: "
-                f"{slope:+.3g} rad/(N*m) = {slope / nominal:+.2f} x the nominal compliance")
-        return Evidence("compliance error / nominal", slope / nominal, text,
-                        {"kind": "binned", **binned(tau, r), "xlabel": "motor torque (N*m)",
-                         "ylabel": "mean encoder residual (rad)"})
 
 
 class TendonSlack(Effect):
@@ -56,6 +79,7 @@ class TendonSlack(Effect):
     index = "motor"
     params = (Param("s_len", "m", 0.0, 0.005, 0.0, ((0.0004, 0.0015),), doc="cable slack length"),)
     channels = ("enc_err",)
+    warp = {"encoder": tendon_slack_wp}
     description = ("A slack of length s_len in the cable pair: the motor leads (or trails) the drum by s_len / r_m "
                    "depending on which cable carries the load: enc += (s_len / r_m) tanh(tau_m / tau_w), "
                    "tau_w = 1 % of the motor's peak torque. Tendon motors only.")
@@ -64,21 +88,10 @@ class TendonSlack(Effect):
         return bool(inputs.tendon[joint])
 
     def apply(self, stage, sig, theta, joint, inputs):
-        tw = 0.01 * inputs.peak_m[joint]
+        tw = SLACK_WIDTH * inputs.peak_m[joint]
         amp = theta[:, 0][:, None] / inputs.r_m[joint]
         sig.enc[:, :, joint] += amp * np.tanh(sig.tau_m_prev[:, :, joint] / tw)
 
-    def signature(self, view, joint):
-        if not view.has("enc_err"):
-            return None
-        r = view.r("enc_err", joint)
-        tau = view.x(view.signals.tau_m_prev, joint)
-        step = float(np.mean(r[tau > 0]) - np.mean(r[tau < 0])) if (tau > 0).any() and (tau < 0).any() else 0.0
-        text = (f"encoder residual of motor {view.inputs.joint_names[joint]} steps by {step:+.3g} rad where the "
-                "torque changes sign (slack gives a positive step)")
-        return Evidence("step at tau = 0 (rad)", step, text,
-                        {"kind": "binned", **binned(tau, r), "xlabel": "motor torque (N*m)",
-                         "ylabel": "mean encoder residual (rad)"})
 
 
 def play(y: np.ndarray, half: np.ndarray, gain: float = BACKLASH_GAIN) -> np.ndarray:
@@ -120,6 +133,8 @@ class Backlash(Effect):
     screen = "profile"
     profile_param = "b"
     channels = ("enc_err",)
+    warp = {"encoder": backlash_wp}
+    state_floats = 3
     description = ("A gap of width b between motor and drum (gear or capstan play): the motor leads the drum by "
                    "b/2 in the direction of motion and crosses the gap after a reversal (play operator on the "
                    f"drum position A^T q with gain {BACKLASH_GAIN:g}): enc += o, o = clip(o + g dy, -b/2, b/2).")
@@ -130,22 +145,3 @@ class Backlash(Effect):
         y = inputs.q[:, base: base + inputs.M] @ inputs.A[:, i]
         half = 0.5 * np.broadcast_to(theta[:, 0], (sig.enc.shape[0],))
         sig.enc[:, :, joint] += play(y, np.ascontiguousarray(half))
-
-    def signature(self, view, joint):
-        if not view.has("enc_err"):
-            return None
-        inp = view.inputs
-        w = inp.w_m[:, joint]
-        r_full = view.residual["enc_err"][:, joint]
-        valid = view.mask & np.isfinite(r_full)
-        up, down = reversals(w, view.mask, min_speed=0.05 * float(np.quantile(np.abs(w), 0.9)) + 1e-9)
-        win = max(3, round(0.05 / inp.dt))
-        r0 = np.where(valid, r_full, 0.0)
-        eu, ed = event_locked(r0, up, win, valid), event_locked(r0, down, win, valid)
-        jump = float(np.nanmean(eu[win + 1:]) - np.nanmean(eu[:win]) - (np.nanmean(ed[win + 1:]) - np.nanmean(ed[:win])))
-        text = (f"encoder residual of motor {inp.joint_names[joint]} jumps at velocity reversals: {jump / 2:+.3g} rad "
-                f"on average ({up.size} + {down.size} reversals; backlash gives a positive jump)")
-        t_ms = (np.arange(-win, win + 1) * inp.dt * 1e3)
-        return Evidence("event-locked jump (rad)", jump / 2, text,
-                        {"kind": "event", "x": t_ms, "series": {"reversal - to +": eu, "reversal + to -": ed},
-                         "xlabel": "time from velocity reversal (ms)", "ylabel": "mean encoder residual (rad)"})

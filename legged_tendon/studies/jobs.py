@@ -1,12 +1,10 @@
 """The experiments' units as concurrent worker processes.
 
-``run_parallel(budget, out, jobs)`` runs the (task, seed) units of ``rl.experiments`` as at most ``jobs``
+``run_parallel(budget, out, jobs)`` runs the (task, seed) units of ``studies.experiments`` as at most ``jobs``
 worker processes (``python -m legged_tendon.scripts.experiments --only TASK SEED ...``); each worker runs
 ``run_worker``, which leaves its unit's result (a pickled ``UnitResult``) in ``out``/parts/, and the parent
-reads the parts back in the units' order for ``rl.experiments.merge_units``.
+reads the parts back in the units' order for ``studies.experiments.merge_units``.
 
-Module dependencies (no import cycle): this module imports ``rl.experiments`` at import time;
-``rl.experiments`` imports this module only inside ``run_experiments`` (for ``jobs`` > 1).
 """
 
 from __future__ import annotations
@@ -22,7 +20,8 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from legged_tendon.rl.experiments import Budget, UnitResult, run_unit, units
+from legged_tendon.studies.budget import Budget, UnitResult, units
+from legged_tendon.studies.units import run_unit
 
 
 def part_path(out: Path, task: str, seed: int, suffix: str = ".pkl") -> Path:

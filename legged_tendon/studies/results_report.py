@@ -1,11 +1,11 @@
-"""The Markdown report of the experiments (docs/results.md style) from ``rl.experiments`` results.
+"""The Markdown report of the experiments (docs/results.md style) from ``studies.experiments`` results.
 
 ``write_report(results, path, command, hardware)`` writes the budget, the training table (iterations,
 wall clock in s), the metric tables on model and plant and their drop (mean +- std over seeds), where the
 paper's claims hold, the close-loop section and the figures.
 
-Module dependencies (no import cycle): this module imports ``rl.experiments`` (constants) at import time
-and ``rl.closed_loop`` inside ``write_report``; ``rl.experiments`` does not import this module.
+Module dependencies (no import cycle): this module imports ``studies.experiments`` (constants) at import time
+and ``studies.closed_loop`` inside ``write_report``; ``studies.experiments`` does not import this module.
 """
 
 from __future__ import annotations
@@ -15,8 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from legged_tendon.rl.experiments import REPORT_METRICS, TASKS
 from legged_tendon.rl.metrics import METRIC_LABELS
+from legged_tendon.studies.budget import REPORT_METRICS, TASKS
+from legged_tendon.studies.closed_loop import report_section
 
 
 def _mean_std(rows: list[dict], key: str) -> tuple[float, float]:
@@ -104,8 +105,6 @@ def write_report(results: dict, path: Path, command: str, hardware: str, fig_roo
     """docs/results.md-style Markdown: budget, tables (model, plant, drop), claims, figures. The figure paths
     in ``results["figures"]`` are relative to ``fig_root`` (the experiments folder; default: the report's
     folder) and are written relative to the report's folder."""
-    from legged_tendon.rl.closed_loop import report_section
-
     s = summary(results)
     b = results["budget"]
     lines = ["# Paper experiments in simulation", "",

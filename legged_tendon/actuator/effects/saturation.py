@@ -3,26 +3,25 @@
 from __future__ import annotations
 
 import numpy as np
+import warp as wp
 
-from legged_tendon.sysid.effects.base import Effect, Evidence, Param
-from legged_tendon.sysid.evidence import plane
+from legged_tendon.actuator.effects.base import Effect, Param
+from legged_tendon.actuator.effects.context import ChainCtx
 
 
-def _plane_evidence(view, joint: int, cap: str) -> Evidence | None:
-    if not view.has("tau_m"):
-        return None
-    r = view.r("tau_m", joint)
-    w = view.x(view.inputs.w_m, joint)
-    u = view.x(view.signals.u, joint)
-    grid = plane(w, u, r)
-    hi = np.abs(u) > 0.5 * np.max(np.abs(u))
-    share = float(np.sum(r[hi] ** 2) / max(np.sum(r**2), 1e-300))
-    text = (f"{100 * share:.0f} % of the tau_m[{view.inputs.joint_names[joint]}] residual energy sits at "
-            f"|u| > half the largest command ({100 * hi.mean():.0f} % of the samples): the {cap} region "
-            "of the (omega, tau) plane")
-    return Evidence("residual share at high torque", share, text,
-                    {"kind": "plane", **grid, "xlabel": "motor velocity (rad/s)",
-                     "ylabel": "command after clip (N*m)", "zlabel": "mean residual tau_m (N*m)"})
+@wp.func
+def current_saturation_wp(c: ChainCtx, env: int, leg: int, col: int, slot: int):
+    cap = c.theta[env, slot, 0] * c.peak_m[col]
+    c.u[env, col] = wp.clamp(c.u[env, col], -cap, cap)
+
+
+@wp.func
+def torque_speed_saturation_wp(c: ChainCtx, env: int, leg: int, col: int, slot: int):
+    w = c.w_m[env, col]
+    x = c.u[env, col]
+    cap = c.peak_m[col] * wp.max(1.0 - c.theta[env, slot, 0] * wp.abs(w), 0.0)
+    if x * w > 0.0:
+        c.u[env, col] = wp.clamp(x, -cap, cap)
 
 
 class CurrentSaturation(Effect):
@@ -39,14 +38,12 @@ class CurrentSaturation(Effect):
     description = ("The driver's current limit caps the motor torque at rho times the peak torque of the "
                    "parameter file: u' = clip(u, -rho tau_pk, rho tau_pk). rho = 1 is the nominal chain "
                    "(its clip bound never exceeds tau_pk).")
+    warp = {"motor": current_saturation_wp}
 
     def apply(self, stage, sig, theta, joint, inputs):
         cap = theta[:, 0][:, None] * inputs.peak_m[joint]
         x = sig.u[:, :, joint]
         sig.u[:, :, joint] = np.clip(x, -cap, cap)
-
-    def signature(self, view, joint):
-        return _plane_evidence(view, joint, "current-limit (high |tau|)")
 
 
 class TorqueSpeedSaturation(Effect):
@@ -66,6 +63,7 @@ class TorqueSpeedSaturation(Effect):
                    "speed omega_0 = 1/g (below the parameter file's max_speed when the supply voltage is lower "
                    "than the motor's rating). Where u * omega_m > 0: u' = clip(u, +-tau_pk max(1 - g |omega_m|, 0)); "
                    "braking quadrants are not limited.")
+    warp = {"motor": torque_speed_saturation_wp}
 
     def apply(self, stage, sig, theta, joint, inputs):
         w = inputs.w_m[:, joint][None, :]
@@ -73,6 +71,3 @@ class TorqueSpeedSaturation(Effect):
         cap = inputs.peak_m[joint] * np.maximum(1.0 - theta[:, 0][:, None] * np.abs(w), 0.0)
         driving = x * w > 0.0
         sig.u[:, :, joint] = np.where(driving, np.clip(x, -cap, cap), x)
-
-    def signature(self, view, joint):
-        return _plane_evidence(view, joint, "driving, high-speed")

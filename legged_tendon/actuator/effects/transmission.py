@@ -4,9 +4,45 @@ capstan (pulley) friction."""
 from __future__ import annotations
 
 import numpy as np
+import warp as wp
 
-from legged_tendon.sysid.effects.base import SIGN_VELOCITY, Effect, Evidence, Param, smooth_sign
-from legged_tendon.sysid.evidence import binned, regress
+from legged_tendon.actuator.effects.base import SIGN_VELOCITY, Effect, Param, smooth_sign
+from legged_tendon.actuator.effects.context import ChainCtx, wp_smooth_sign
+
+
+@wp.func
+def coupling_error_transmission_wp(c: ChainCtx, env: int, leg: int, col: int, slot: int):
+    """tau_j[r] += k_r sum_i dJ_i tau_m[coupled[i]] (col = r)."""
+    base = leg * c.M
+    s = float(0.0)
+    for i in range(c.coupled.shape[0]):
+        s += c.theta[env, slot, i] * c.tau_m[env, base + c.coupled[i]]
+    c.tau_j[env, col] = c.tau_j[env, col] + c.k[col] * s
+
+
+@wp.func
+def coupling_error_encoder_wp(c: ChainCtx, env: int, leg: int, col: int, slot: int):
+    """enc[coupled[i]] += k_r dJ_i q[r] (col = r)."""
+    base = leg * c.M
+    for i in range(c.coupled.shape[0]):
+        m = base + c.coupled[i]
+        c.enc[env, m] = c.enc[env, m] + c.k[col] * c.theta[env, slot, i] * c.q[env, col]
+
+
+@wp.func
+def asymmetric_efficiency_wp(c: ChainCtx, env: int, leg: int, col: int, slot: int):
+    x = c.tau_j[env, col]
+    w = 0.5 + 0.5 * wp_smooth_sign(c.qd[env, col] * wp.sign(x))
+    mf = c.theta[env, slot, 0]
+    mb = c.theta[env, slot, 1]
+    c.tau_j[env, col] = x * (1.0 - w * mf + (1.0 - w) * (mb / (1.0 - mb)))
+
+
+@wp.func
+def capstan_friction_wp(c: ChainCtx, env: int, leg: int, col: int, slot: int):
+    x = c.tau_j[env, col]
+    c.tau_j[env, col] = x - c.theta[env, slot, 0] * wp.max(c.theta[env, slot, 1], wp.abs(x)) * wp_smooth_sign(
+        c.qd[env, col])
 
 
 class CouplingError(Effect):
@@ -23,6 +59,7 @@ class CouplingError(Effect):
     params = tuple(Param(f"dJ_{i}", "1", -0.3, 0.3, 0.0, ((-0.1, -0.03), (0.03, 0.1)),
                          doc=f"change of J_m2j[row, coupled_joints[{i}]]") for i in range(3))
     channels = ("tau_j", "enc_err")
+    warp = {"transmission": coupling_error_transmission_wp, "encoder": coupling_error_encoder_wp}
     description = ("The tendon routing differs from the coupling matrix of the parameter file: row r of the "
                    "coupling block becomes J[r] + dJ, so tau_j[r] gains k_r sum_i dJ_i tau_m[c_i] and the motor "
                    "encoders c_i read an extra k_r dJ_i q_r (theta_m = A^T q with the true A).")
@@ -42,20 +79,6 @@ class CouplingError(Effect):
             else:
                 sig.enc[:, :, base + cj] += d * inputs.q[None, :, joint]
 
-    def signature(self, view, joint):
-        if not view.has("tau_j"):
-            return None
-        inp = view.inputs
-        leg, _ = inp.leg_of(joint)
-        base = leg * inp.M
-        r = view.r("tau_j", joint)
-        cols = [view.x(view.signals.tau_m, base + cj) for cj in inp.coupled]
-        coef = regress(r, cols) / inp.k[joint]
-        names = [inp.joint_names[base + cj] for cj in inp.coupled]
-        text = (f"tau_j[{inp.joint_names[joint]}] residual regressed on the coupled motor torques: dJ ~ "
-                + ", ".join(f"{c:+.3f} ({n})" for c, n in zip(coef, names)))
-        return Evidence("|dJ| (regression)", float(np.linalg.norm(coef)), text,
-                        {"kind": "bars", "labels": names, "y": coef, "ylabel": "regression coefficient dJ"})
 
     def absorb(self, theta, joint, inputs):
         _, r = inputs.leg_of(joint)
@@ -72,6 +95,7 @@ class AsymmetricEfficiency(Effect):
     params = (Param("mu_f", "1", 0.0, 0.5, 0.0, ((0.12, 0.25),), doc="forward (driving) loss, eta_f = 1 - mu_f"),
               Param("mu_b", "1", 0.0, 0.5, 0.0, ((0.0, 0.04),), doc="backward loss, eta_b = 1 - mu_b"))
     channels = ("tau_j",)
+    warp = {"transmission": asymmetric_efficiency_wp}
     description = ("Power flowing from motor to joint (tau_j qd > 0) loses a fraction mu_f: tau_j' = (1 - mu_f) "
                    "tau_j; power flowing back (tau_j qd < 0) needs more joint torque for the same motor torque: "
                    "tau_j' = tau_j / (1 - mu_b). The switch is regularised: with w = (1 + sgn(qd sign(tau_j))) / 2, "
@@ -84,21 +108,6 @@ class AsymmetricEfficiency(Effect):
         mb = theta[:, 1][:, None]
         sig.tau_j[:, :, joint] = x * (1.0 - w * mf + (1.0 - w) * (mb / (1.0 - mb)))
 
-    def signature(self, view, joint):
-        if not view.has("tau_j"):
-            return None
-        r = view.r("tau_j", joint)
-        tau = view.x(view.signals.tau_j, joint)
-        qd = view.x(view.inputs.qd, joint)
-        drive = tau * qd > 0
-        sf = float(regress(r[drive], [tau[drive]])[0]) if drive.sum() > 10 else 0.0
-        sb = float(regress(r[~drive], [tau[~drive]])[0]) if (~drive).sum() > 10 else 0.0
-        text = (f"tau_j[{view.inputs.joint_names[joint]}] residual / torque: {sf:+.3f} while driving, {sb:+.3f} "
-                "while back-driven (efficiency loss: negative when driving)")
-        bd, bb = binned(tau[drive], r[drive]), binned(tau[~drive], r[~drive])
-        return Evidence("slope driving - slope back-driven", sf - sb, text,
-                        {"kind": "binned2", "series": {"driving": bd, "back-driven": bb},
-                         "xlabel": "joint torque (N*m)", "ylabel": "mean residual tau_j (N*m)"})
 
 
 class CapstanFriction(Effect):
@@ -112,6 +121,7 @@ class CapstanFriction(Effect):
               Param("tau_pre", "N*m", 0.0, 60.0, 6.0, ((3.0, 8.0),), nuisance=True,
                     doc="joint torque equivalent of the cable pretension"))
     channels = ("tau_j",)
+    warp = {"transmission": capstan_friction_wp}
     description = ("Friction on the pulleys of a pretensioned tendon drive is proportional to the cable "
                    "tensions (capstan equation, small mu*beta): while both cables are taut the loss is set by "
                    "the pretension, above it by the load: tau_j' = tau_j - mu max(tau_pre, |tau_j|) sgn(qd), "
@@ -126,17 +136,3 @@ class CapstanFriction(Effect):
         mu = theta[:, 0][:, None]
         pre = theta[:, 1][:, None]
         sig.tau_j[:, :, joint] = x - mu * np.maximum(pre, np.abs(x)) * s
-
-    def signature(self, view, joint):
-        if not view.has("tau_j"):
-            return None
-        r = view.r("tau_j", joint)
-        tau = view.x(view.signals.tau_j, joint)
-        s = np.sign(view.x(view.inputs.qd, joint))
-        b = binned(np.abs(tau), -r * s)
-        slope = float(regress(-r * s, [np.abs(tau), np.ones_like(tau)])[0])
-        text = (f"friction-like residual -r sign(qd) of tau_j[{view.inputs.joint_names[joint]}] grows with |tau_j| "
-                f"(slope {slope:+.3f}; capstan friction gives a positive slope above the pretension)")
-        return Evidence("slope of -r sign(qd) vs |tau|", slope, text,
-                        {"kind": "binned", **b, "xlabel": "|joint torque| (N*m)",
-                         "ylabel": "mean -residual sign(qd) (N*m)"})

@@ -24,16 +24,25 @@ def _err(msg: str) -> int:
     return 2
 
 
-def _candidate(text: str) -> dict[str, float]:
-    out: dict[str, float] = {}
+def _candidate(text: str) -> dict:
+    """``strength=0.9,K=6e5,coulomb_viscous@left_knee_pitch.F_c=2`` -> a candidate dict (effect parameters
+    nested under ``<effect>@<joint>``)."""
+    out: dict = {}
     for item in filter(None, (s.strip() for s in text.split(","))):
         if "=" not in item:
             raise argparse.ArgumentTypeError(f"expected name=value pairs separated by commas, got {item!r}")
         k, v = (s.strip() for s in item.split("=", 1))
         try:
-            out[k] = float(v)
+            x = float(v)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{k}: {v!r} is not a number") from None
+        if "@" in k:
+            label, dot, param = k.rpartition(".")
+            if not dot or not label or not param:
+                raise argparse.ArgumentTypeError(f"{k}: an effect parameter is <effect>@<joint>.<parameter>")
+            out.setdefault(label, {})[param] = x
+        else:
+            out[k] = x
     return out
 
 
@@ -49,7 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--command-timing", choices=("end", "start"), default=None,
                     help="end: row t's command drove the motion into sample t (rollouts); start: applied from t on")
     ap.add_argument("--candidate", action="append", type=_candidate, default=[],
-                    help="candidate parameters, e.g. strength=0.9,K=6e5 (repeatable; default: nominal)")
+                    help="candidate parameters, e.g. strength=0.9,K=6e5 or coulomb_viscous@left_knee_pitch.F_c=2 "
+                         "(repeatable; default: nominal)")
     ap.add_argument("--device", default=None, help="Warp device (default: cuda:0 if present, else cpu)")
     ap.add_argument("--per-joint", action="store_true", help="also list every joint / axis")
     ap.add_argument("--json", default=None, help="also write the fit tables and candidate costs as JSON")
@@ -73,8 +83,8 @@ def main(argv: list[str]) -> int:
     from legged_tendon.envs.base.config import ConfigError
     from legged_tendon.measurements import LogError, read_log
     from legged_tendon.sysid.compare import compare_prediction
-    from legged_tendon.sysid.newton_backend import NewtonBackend, ShootingConfig
-    from legged_tendon.sysid.newton_candidates import describe
+    from legged_tendon.sysid.newton.backend import NewtonBackend, ShootingConfig
+    from legged_tendon.sysid.newton.candidates import describe
 
     try:
         cfg = ShootingConfig(k=args.k, task=args.task, control_type=args.control_type,

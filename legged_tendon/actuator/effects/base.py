@@ -1,9 +1,17 @@
 """Building blocks of the effect library: parameters, the Effect base class and added instances.
 
-An effect is a composable piece of the actuator chain (see :mod:`legged_tendon.sysid.chain`). It acts
-at one or more *stages* of the chain on one joint (or motor) column, has named parameters with
-physical bounds and a *null value* at which it leaves the chain unchanged exactly, and is evaluated
-for many candidate parameter sets at once: every signal carries a leading candidate axis C.
+An effect is a composable piece of the actuator chain. It acts at one or more *stages* of the chain
+on one joint (or motor) column, has named parameters with physical bounds and a *null value* at which
+it leaves the chain unchanged exactly, and has one definition per backend:
+
+* NumPy (``apply``, float64): the workbench's chain (:mod:`legged_tendon.actuator.numpy_chain`) over a
+  whole log, for many candidate parameter sets at once (every signal carries a leading candidate
+  axis C);
+* Warp (``warp``, one ``@wp.func`` per stage): the simulator's fused chain kernel
+  (:mod:`legged_tendon.actuator.warp_chain`), one chain step at a time, per env, with the effect's
+  state (``state_size`` floats per env, e.g. a delay line) carried between steps.
+
+An effect without Warp stages can be fitted by the workbench but not simulated; the simulator says so.
 
 Stages, in chain order (the chain's nominal operations sit between them)::
 
@@ -18,24 +26,17 @@ Stages, in chain order (the chain's nominal operations sit between them)::
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from legged_tendon.kernels.plant_effects_ref import SIGN_VELOCITY
+from legged_tendon.actuator.modes import SIGN_VELOCITY
 
 if TYPE_CHECKING:  # pragma: no cover
-    from legged_tendon.sysid.chain import ChainInputs, Signals
-    from legged_tendon.sysid.evidence import ResidualView
+    from legged_tendon.actuator.numpy_chain import ChainInputs, Signals
 
 STAGES = ("command", "motor", "transmission", "joint", "sensor", "encoder")
-
-# Regularised sign of a velocity: friction-like effects use tanh(v / SIGN_VELOCITY) instead of sign(v):
-# a pre-sliding regime of a few degrees per second, where a real joint does not switch its
-# friction instantly (and where a velocity estimate's sign is unreliable). rad/s. One constant for
-# the workbench and the simulator's plant: it is defined beside the plant's reference and imported above.
-
 
 def smooth_sign(v: np.ndarray) -> np.ndarray:
     """tanh(v / SIGN_VELOCITY): the regularised sign used by the friction-like effects."""
@@ -95,23 +96,6 @@ class Param:
         return max(max(abs(lo - self.null), abs(hi - self.null)) for lo, hi in self.gen) or 1.0
 
 
-@dataclass(frozen=True)
-class Evidence:
-    """What a signature test found: a statistic, a sentence and the data of the plot that shows it.
-
-    Attributes:
-        statistic: name of the statistic (e.g. "corr(r, sign(qd))").
-        value: its value.
-        text: one sentence for the report.
-        plot: plot kind and data for :mod:`legged_tendon.sysid.plots` (``{"kind": "binned", ...}``).
-    """
-
-    statistic: str
-    value: float
-    text: str
-    plot: dict[str, Any] = field(default_factory=dict)
-
-
 class Effect:
     """Base class of a physical effect. Subclass it, set the class attributes and implement ``apply``.
 
@@ -127,6 +111,12 @@ class Effect:
         profile_param: the parameter profiled when ``screen == "profile"``.
         channels: output channels the effect changes ("tau_m", "tau_j", "enc_err").
         description: what physics the effect stands for (one paragraph, with the equation).
+        warp: stage -> ``@wp.func`` of the Warp backend, signature
+            ``(c: ChainCtx, env: int, leg: int, col: int, slot: int)``: it reads and writes the context's
+            arrays for env ``env`` (the thread handles leg ``leg``; ``col`` is the effect's column, ``slot``
+            its row in ``c.theta`` and ``c.state``). Empty: the effect cannot be simulated.
+        state_floats: floats of per-env state the Warp stages keep between chain steps (may depend on the
+            chain step ``dt``: override ``state_size``).
     """
 
     name: ClassVar[str] = ""
@@ -138,6 +128,8 @@ class Effect:
     profile_param: ClassVar[str | None] = None
     channels: ClassVar[tuple[str, ...]] = ()
     description: ClassVar[str] = ""
+    warp: ClassVar[dict[str, Any]] = {}
+    state_floats: ClassVar[int] = 0
 
     # ------------------------------------------------------------------ definition checks
     @classmethod
@@ -164,6 +156,18 @@ class Effect:
             raise EffectError(f"{where}: 'channels' must name tau_m, tau_j and/or enc_err, got {cls.channels}")
         if cls.apply is Effect.apply:
             raise EffectError(f"{where}: must implement apply()")
+        if cls.warp and set(cls.warp) != set(cls.stages):
+            raise EffectError(f"{where}: 'warp' must give one function for each of its stages {cls.stages}, "
+                              f"got {sorted(cls.warp)}")
+
+    @classmethod
+    def simulatable(cls) -> bool:
+        """Whether the Warp backend can run the effect (it has a Warp function for every stage)."""
+        return bool(cls.warp)
+
+    def state_size(self, dt: float) -> int:
+        """Floats of per-env state the Warp stages need at chain step ``dt`` (s)."""
+        return int(self.state_floats)
 
     # ------------------------------------------------------------------ parameters
     @classmethod
@@ -211,8 +215,9 @@ class Effect:
         bad = np.flatnonzero((vec < lo) | (vec > hi))
         if bad.size:
             p = cls.params[int(bad[0])]
-            raise EffectError(f"effect {cls.name!r}: {p.name} = {vec[bad[0]]:g} {p.unit} outside its physical "
-                              f"bounds [{p.lower:g}, {p.upper:g}]")
+            unit = "" if p.unit in ("1", "") else f" {p.unit}"
+            raise EffectError(f"effect {cls.name!r}: {p.name} = {float(vec[bad[0]])!r}{unit} outside its physical "
+                              f"bounds [{float(p.lower)!r}, {float(p.upper)!r}]")
         return vec
 
     @classmethod
@@ -243,11 +248,6 @@ class Effect:
             inputs: the chain's inputs and constants (read-only).
         """
         raise NotImplementedError
-
-    def signature(self, view: ResidualView, joint: int) -> Evidence | None:
-        """The effect's signature test on the residuals (None: no specific test; the report then
-        shows the generic residual plot)."""
-        return None
 
     def absorb(self, theta: np.ndarray, joint: int, inputs: ChainInputs) -> dict[str, Any] | None:
         """Express the fitted effect as changes of nominal actuator parameters, if it is one.

@@ -3,23 +3,27 @@
 from __future__ import annotations
 
 import numpy as np
+import warp as wp
 
-from legged_tendon.sysid.effects.base import SIGN_VELOCITY, Effect, Evidence, Param, smooth_sign
-from legged_tendon.sysid.evidence import binned, corr, symmetric_log_edges
+from legged_tendon.actuator.effects.base import SIGN_VELOCITY, Effect, Param, smooth_sign
+from legged_tendon.actuator.effects.context import ChainCtx, wp_smooth_sign
 
 
-def _velocity_evidence(view, joint: int, stat: str) -> Evidence | None:
-    if not view.has("tau_j"):
-        return None
-    r = view.r("tau_j", joint)
-    qd = view.x(view.inputs.qd, joint)
-    rho = corr(r, np.sign(qd))
-    b = binned(qd, r, edges=symmetric_log_edges(qd))
-    text = (f"tau_j[{view.inputs.joint_names[joint]}] residual vs joint velocity: corr(r, sign(qd)) = {rho:+.2f} "
-            f"({stat})")
-    return Evidence("corr(r, sign(qd))", rho, text,
-                    {"kind": "binned", **b, "xlabel": "joint velocity (rad/s)", "ylabel": "mean residual tau_j (N*m)",
-                     "xscale": "symlog"})
+@wp.func
+def coulomb_viscous_wp(c: ChainCtx, env: int, leg: int, col: int, slot: int):
+    v = c.qd[env, col]
+    c.tau_j[env, col] = c.tau_j[env, col] - c.theta[env, slot, 0] * wp_smooth_sign(v) - c.theta[env, slot, 1] * v
+
+
+@wp.func
+def stribeck_wp(c: ChainCtx, env: int, leg: int, col: int, slot: int):
+    v = c.qd[env, col]
+    fc = c.theta[env, slot, 0]
+    df = c.theta[env, slot, 1]
+    vs = c.theta[env, slot, 2]
+    b = c.theta[env, slot, 3]
+    r = v / vs
+    c.tau_j[env, col] = c.tau_j[env, col] - (fc + df * wp.exp(-(r * r))) * wp_smooth_sign(v) - b * v
 
 
 class CoulombViscous(Effect):
@@ -34,13 +38,11 @@ class CoulombViscous(Effect):
     channels = ("tau_j",)
     description = ("Dry and viscous friction at the joint: tau_j' = tau_j - F_c sgn(qd) - b qd, "
                    f"sgn(v) = tanh(v / {SIGN_VELOCITY:g} rad/s).")
+    warp = {"joint": coulomb_viscous_wp}
 
     def apply(self, stage, sig, theta, joint, inputs):
         qd = inputs.qd[None, :, joint]
         sig.tau_j[:, :, joint] -= theta[:, 0][:, None] * smooth_sign(qd) + theta[:, 1][:, None] * qd
-
-    def signature(self, view, joint):
-        return _velocity_evidence(view, joint, "Coulomb friction gives a negative step at qd = 0")
 
 
 class Stribeck(Effect):
@@ -58,11 +60,9 @@ class Stribeck(Effect):
     description = ("Friction that is larger at low speed (break-away) than in sliding: tau_j' = tau_j - "
                    "[F_c + dF exp(-(qd / v_s)^2)] sgn(qd) - b qd, sgn(v) = tanh(v / "
                    f"{SIGN_VELOCITY:g} rad/s).")
+    warp = {"joint": stribeck_wp}
 
     def apply(self, stage, sig, theta, joint, inputs):
         qd = inputs.qd[None, :, joint]
         fc, df, vs, b = (theta[:, i][:, None] for i in range(4))
         sig.tau_j[:, :, joint] -= (fc + df * np.exp(-((qd / vs) ** 2))) * smooth_sign(qd) + b * qd
-
-    def signature(self, view, joint):
-        return _velocity_evidence(view, joint, "a Stribeck bump is a residual peak at low |qd|")

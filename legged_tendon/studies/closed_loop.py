@@ -1,56 +1,45 @@
 """Close the loop: identify the plant from a policy's rollout, retrain on the identified model, and
 measure the model-to-plant gap before and after.
 
-    (a) roll the trained policy out on the plant (``play.evaluate`` with the plant overrides) and write
-        the measurement log (:func:`plant_log`)
-    (b) identify the plant with the workbench's actuator-domain backend (:func:`identify`) and measure
-        the action delay from the command echo (:func:`action_delay`)
-    (c) map the fitted effects to env overrides (``sysid.to_env``; a parameter fitted at a physical
-        bound other than its null is not identified and simulated at its null, see
-        :func:`trusted_instances`) and retrain: warm start from the
-        checkpoint (optimizer and iteration counter too), ``iterations`` more PPO iterations on the
-        training model + the identified effects; a *control* run gets the same extra iterations on the
-        unchanged training model, so that "more training" and "a better model" can be told apart
-    (d) evaluate every policy on its training model and on the plant: the gap is plant - model of
-        each jump metric
+    (a) roll the trained policy out on the plant (``rl.play.evaluate`` with the plant's actuator file) and
+        write the measurement log (:func:`plant_log`)
+    (b) identify the plant with the workbench's actuator-domain replay (``sysid.workflow.run_loop``,
+        strategy "grouped")
+    (c) export the fitted model into a copy of the training model's actuator file (``sysid.export``; a
+        parameter fitted at a physical bound other than its null is not identified and is written at its
+        null, see ``sysid.workflow.trusted_instances``) and retrain on it (``actuator.file`` = that file):
+        warm start from the checkpoint (optimizer and iteration counter too), ``iterations`` more PPO
+        iterations; a *control* run gets the same extra iterations on the unchanged training model, so
+        that "more training" and "a better model" can be told apart
+    (d) evaluate every policy on its training model and on the plant: the gap is plant - model of each
+        jump metric
 
-How the rollout becomes a measurement log (what the actuator-domain replay needs, and the gaps found):
+The plant, the training model and the identified model are all actuator files: the simulator runs the
+effects of whichever file it is given, with no table in between.
+
+How the rollout becomes a measurement log (what the actuator-domain replay needs):
 
 * **Controller view.** The chain's buffers (tau_cmd, tau_m, tau_j, m_pos, m_vel, the bound) are those
   of the control step's last physics substep, computed from the state at the *start* of that
   substep, while the logged q, qd are the state after it. The log therefore carries the state the
-  chain saw: qd = A^-T m_vel (exact) and q = q_after - dt_sub qd_after (exact for MuJoCo's
+  chain saw: qd = A^-T m_vel (exact) and q = q_after - physics_dt qd_after (exact for MuJoCo's
   semi-implicit ``implicitfast`` step, q' = q + dt qd').
 * **Discontinuities.** The first sample of every env and the two samples at every reset (the
-  channels mix the old and the new episode; the chain's previous torque is reset) are flagged in the
-  extra channel ``x_replay_invalid`` and left out of the comparison.
-* **The controller's bound.** The workbench recomputes the clip bound from the logged states with the
-  nominal tendon stiffness; the simulated controller uses the plant's (``stiffness_scale``). The
-  replay here uses the logged ``tau_m_bound`` (what the controller clipped with).
+  channels mix the old and the new episode; the chain's memory is reset) are flagged in the extra
+  channel ``x_replay_invalid`` and left out of the comparison.
+* **The controller's bound.** The replay uses the logged ``tau_m_bound`` (what the controller clipped
+  with).
 * **Sensors.** A rollout is noise-free (float32); the log gets the workbench's sensor pipeline
   (``sysid.sensors``: encoder noise and quantisation, current-sensor ADC, joint-torque noise) on q,
-  m_pos, tau_m and tau_j. Velocities stay the simulator's (an ideal estimate: at the policy rate a
-  differentiated encoder would lag by half a sample) and the replay uses them (``velocity="logged"``).
-* **Delay.** The plant delays the policy's *action* (the PD target), upstream of the logged motor
-  command tau_cmd, so the actuator-domain replay (which starts at tau_cmd) cannot see it; the
-  workbench's ``delay`` effect delays tau_cmd itself. It is measured from the command echo instead:
-  the applied target ``q_target`` against the policy's ``actions`` (:func:`action_delay`).
-
-The identification adds effects in groups: each round runs the workbench's diagnosis; for each of the
-two top-ranked effects it adds that effect on every joint where it is significant, refits all added
-effects jointly (``sysid.refit``) and drops members fitted at their null; a group passes if the
-held-out weighted RSS falls by more than 2 per added parameter (``workflow.accepts``), and the
-passing group with the larger margin over that threshold is kept (Coulomb + viscous before Stribeck
-when both explain the same residual). The final
-model is refitted with the full intervals (HAC + input-error bound). One (effect, joint) per round,
-as ``workflow.run_loop`` does, found the same 24 effect instances on a 400-sample scripted rollout
-in about four times the time (8.1-9.1 s against 2.2-2.5 s on the 2-core CPU, docs/workbench.md).
+  m_pos, tau_m and tau_j. Velocities stay the simulator's and the replay uses them
+  (``velocity="logged"``).
+* **Delay.** The plant's ``delay`` effect acts on the motor command (tau_cmd -> tau_m), which the
+  log holds on both sides, so the actuator-domain replay identifies it like any other effect.
 """
 
 from __future__ import annotations
 
 import json
-import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
@@ -59,32 +48,33 @@ from typing import Any
 
 import numpy as np
 
+from legged_tendon.actuator.effects import get_effect
+from legged_tendon.actuator.spec import ActuatorSpec
 from legged_tendon.assets.actuator_params import ActuatorParams
+from legged_tendon.envs.base.config import resolve
+from legged_tendon.envs.base.setup import RobotSetup
+from legged_tendon.envs.registry import get_task
 from legged_tendon.kernels.transmission_ref import motor_to_joint_pos
 from legged_tendon.measurements import Log, make_meta, write_log
 from legged_tendon.rl.play import eval_overrides, evaluate
 from legged_tendon.rl.rollout import Rollout
 from legged_tendon.rl.runs import find_checkpoint
+from legged_tendon.rl.train import train_task
 from legged_tendon.sysid.data import ReplayConfig, ReplayData, prepare
-from legged_tendon.sysid.diagnose import diagnose
-from legged_tendon.sysid.effects import EffectInstance, get_effect
 from legged_tendon.sysid.export import export_params
-from legged_tendon.sysid.model import Model
-from legged_tendon.sysid.refit import FitResult, refit
+from legged_tendon.sysid.refit import FitResult
 from legged_tendon.sysid.replay import ActuatorBackend
 from legged_tendon.sysid.sensors import NoiseDraws, SensorConfig, measure
-from legged_tendon.sysid.to_env import fitted_to_overrides, plant_to_effects
-from legged_tendon.sysid.workflow import ACCEPT_PER_PARAM, LadderStep, accepts, evaluate_step
+from legged_tendon.sysid.workflow import LoopResult, run_loop, trusted_instances
 
 INVALID = "x_replay_invalid"
-MAX_LAG = 5  # policy steps searched by the action-delay estimate
 # channels copied from the rollout unchanged (commands, the controller's own numbers, base states)
 PASS_THROUGH = ("m_target", "q_target", "tau_cmd", "tau_j_safe", "tau_m_bound", "actions", "base_pos", "base_quat",
                 "base_lin_vel", "base_ang_vel", "foot_force", "contact", "x_foot_z")
 
 
 # ---------------------------------------------------------------------------------------- (a) the log
-def plant_log(rollout: Rollout, params: ActuatorParams, joint_names: Sequence[str], substep_dt: float,
+def plant_log(rollout: Rollout, params: ActuatorParams, joint_names: Sequence[str], physics_dt: float,
               env_ids: Sequence[int], *, robot: str, elastic: str, sensors: SensorConfig | None = None,
               seed: int = 0, **meta: Any) -> Log:
     """The measurement log of a plant rollout in the controller's view (see the module doc).
@@ -93,7 +83,7 @@ def plant_log(rollout: Rollout, params: ActuatorParams, joint_names: Sequence[st
         rollout: an ``rl.rollout.Rollout`` of a coupled-chain env.
         params: the env's actuator parameters (``env.actuator_params``).
         joint_names: the D joint names.
-        substep_dt: physics substep, s (``cfg.sim.dt``).
+        physics_dt: physics substep, s (``env.physics_dt``).
         env_ids: envs to log; their records are concatenated in time (each start flagged invalid).
         robot, elastic: robot name and the env's encoder convention (``cfg.actuator.elastic``).
         sensors: sensor pipeline for q, m_pos, tau_m, tau_j (None: the exact simulated values); its
@@ -107,8 +97,8 @@ def plant_log(rollout: Rollout, params: ActuatorParams, joint_names: Sequence[st
     c = rollout.channels
     T, N = rollout.done.shape
     dt = float(rollout.dt)
-    if not 0 < substep_dt <= dt:
-        raise ValueError(f"substep_dt: expected 0 < dt_sub <= {dt} s (the control period), got {substep_dt}")
+    if not 0 < physics_dt <= dt:
+        raise ValueError(f"physics_dt: expected 0 < physics_dt <= {dt} s (the control period), got {physics_dt}")
     ids = [int(e) for e in env_ids]
     if not ids or any(not 0 <= e < N for e in ids):
         raise ValueError(f"env_ids: expected indices in [0, {N}), got {list(env_ids)}")
@@ -123,7 +113,7 @@ def plant_log(rollout: Rollout, params: ActuatorParams, joint_names: Sequence[st
     for e in ids:
         g = lambda k, e=e: np.asarray(c[k][:, e], dtype=np.float64)
         qd = motor_to_joint_pos(g("m_vel"), A, L)
-        q = g("q") - substep_dt * g("qd")
+        q = g("q") - physics_dt * g("qd")
         ch = {"q": q, "qd": qd, "m_pos": g("m_pos"), "m_vel": g("m_vel"), "tau_m": g("tau_m"), "tau_j": g("tau_j")}
         if sensors is not None:
             meas = measure(sensors, dt, q, ch["m_pos"], ch["tau_m"], ch["tau_j"], peak, NoiseDraws.draw(rng, (T, D)),
@@ -139,7 +129,7 @@ def plant_log(rollout: Rollout, params: ActuatorParams, joint_names: Sequence[st
     chans = {k: np.concatenate([s[k] for s in segs]) for k in segs[0]}
     chans["time"] = np.arange(len(ids) * T) * dt
     extra = {"sensor_pipeline": sensors.meta(dt, peak)} if sensors is not None else {}
-    notes = ("plant rollout in the controller's view (legged_tendon.rl.closed_loop): q, qd are the state the "
+    notes = ("plant rollout in the controller's view (legged_tendon.studies.closed_loop): q, qd are the state the "
              f"chain saw at the last substep; envs {ids} concatenated; {INVALID} flags starts and resets")
     md = make_meta(robot, 1.0 / dt, list(joint_names), source="play", conventions={"tendon_stretch": elastic},
                    notes=notes, **extra, **meta)
@@ -161,178 +151,17 @@ def replay_data(log: Log, params: ActuatorParams) -> ReplayData:
 
 
 # ---------------------------------------------------------------------------------------- (b) identify
-@dataclass
-class Identification:
-    """Result of :func:`identify`.
-
-    Attributes:
-        model: the final model (nominal chain + accepted effects).
-        fit: the final refit with intervals (None when nothing was added).
-        ladder: the nominal model and every tried group (accepted or not).
-        stop_reason: why the rounds ended.
-        wall_s: seconds spent.
-    """
-
-    model: Model
-    fit: FitResult | None
-    ladder: list[LadderStep]
-    stop_reason: str
-    wall_s: float
-
-    @property
-    def instances(self) -> tuple[EffectInstance, ...]:
-        return self.model.instances
-
-
-def _at_null(fit: FitResult, inst: EffectInstance, names: Sequence[str]) -> bool:
-    """Every parameter of ``inst`` fitted at its null value."""
-    label = inst.label(names)
-    for p in inst.effect.params:
-        if p.nuisance:
-            continue
-        e = fit.estimate(label, p.name)
-        if abs(e.value - p.null) > 1e-4 * p.scale:
-            return False
-    return True
-
-
-def _margin(step: LadderStep, current: LadderStep) -> float:
-    """Held-out RSS reduction beyond the acceptance threshold (2 per added parameter)."""
-    return current.rss_held - step.rss_held - ACCEPT_PER_PARAM * (step.k - current.k)
-
-
-def identify(data: ReplayData, *, max_rounds: int = 6, alpha: float = 0.01, effects: Sequence[str] | None = None,
-             tries: int = 2, progress: Callable[[str], None] | None = None) -> Identification:
-    """Diagnose and refit in groups (see the module doc) on a prepared log.
-
-    Args:
-        data: from :func:`replay_data` (or ``sysid.data.prepare``).
-        max_rounds: at most this many groups are added.
-        alpha: family-wise error rate of the diagnosis.
-        effects: effect names to test (default: every registered effect).
-        tries: distinct effects (the top-ranked ones) tried per round; of the groups that pass the
-            acceptance test the one with the largest margin (held-out RSS reduction minus 2 per added
-            parameter) is kept.
-        progress: optional callable(str).
-    """
-    if max_rounds < 1 or tries < 1:
-        raise ValueError(f"max_rounds and tries must be >= 1, got {max_rounds}, {tries}")
-    say = progress or (lambda s: None)
-    t0 = time.time()
-    names = data.joint_names
+def identify(data: ReplayData, *, max_rounds: int = 6, alpha: float = 0.01, tries: int = 2,
+             progress: Callable[[str], None] | None = None) -> LoopResult:
+    """The workbench's loop, grouped (one effect on every significant joint per round), on a prepared log."""
     model = ActuatorBackend(data.params, (), data.config).model(data)
-    nominal = model.with_instances(())
-    current = evaluate_step(model, "nominal")
-    ladder = [current]
-    reason = f"reached the maximum of {max_rounds} groups"
-    for rnd in range(max_rounds):
-        diag = diagnose(model, effects=effects, alpha=alpha)
-        sig = diag.significant
-        if not sig:
-            reason = "no significant candidate effect left"
-            break
-        order = list(dict.fromkeys(c.name for c in sig))
-        best: tuple[Model, LadderStep] | None = None
-        for name in order[:tries]:
-            group = [c for c in sig if c.name == name]
-            label = f"+ {name}@" + ",".join(names[c.joint] for c in group)
-            say(f"round {rnd + 1}: refitting with {len(group)} x {name}")
-            with np.errstate(over="ignore", invalid="ignore"):  # interval checks of tried, unidentified groups
-                fit = refit(nominal, list(model.instances) + [c.instance() for c in group], eiv=0)
-                keep = [i for i in fit.instances[len(model.instances):] if not _at_null(fit, i, names)]
-                if keep and len(keep) < len(group):
-                    fit = refit(nominal, list(fit.instances[:len(model.instances)]) + keep, eiv=0)
-            if not keep:
-                continue
-            new = model.with_instances(fit.instances)
-            step = evaluate_step(new, label, fit)
-            step.d_aic, step.d_bic = step.aic - current.aic, step.bic - current.bic
-            step.accepted = False
-            ladder.append(step)
-            ok = accepts(step, current)
-            say(f"  held-out RSS {current.rss_held:.4g} -> {step.rss_held:.4g} ({'passes' if ok else 'fails'})")
-            if ok and (best is None or _margin(step, current) > _margin(best[1], current)):
-                best = (new, step)
-        if best is None:
-            reason = "no candidate group improved the held-out error"
-            break
-        model, current = best
-        current.accepted = True
-    fit = refit(nominal, list(model.instances)) if model.instances else None
-    if fit is not None:
-        model = model.with_instances(fit.instances)
-    return Identification(model, fit, ladder, reason, time.time() - t0)
+    return run_loop(model, strategy="grouped", max_rounds=max_rounds, tries=tries, alpha=alpha, progress=progress)
 
 
-def trusted_instances(fit: FitResult | None, names: Sequence[str]) -> tuple[list[EffectInstance], list[str]]:
-    """The fitted instances for simulation: a parameter fitted *at a physical bound other than its
-    null* is not identified (the data push it there; its interval reaches the bound) and is set to its
-    null; an instance left at its null is dropped. Returns (instances, one note per change)."""
-    if fit is None:
-        return [], []
-    out, notes = [], []
-    for inst in fit.instances:
-        theta = np.array(inst.theta, dtype=np.float64)
-        label = inst.label(names)
-        for k, p in enumerate(inst.effect.params):
-            e = fit.estimate(label, p.name)
-            if e.at_bound and abs(e.value - p.null) > 1e-4 * p.scale:
-                notes.append(f"{label}.{p.name} = {e.value:.4g} {p.unit} sits at its physical bound (not identified): "
-                             f"simulated at its null {p.null:g}")
-                theta[k] = p.null
-        if np.array_equal(theta, inst.effect.null()):
-            notes.append(f"{label}: nothing identified, left out")
-            continue
-        out.append(inst.with_theta(theta))
-    return out, notes
-
-
-@dataclass(frozen=True)
-class DelayEstimate:
-    """Action delay from the command echo.
-
-    Attributes:
-        steps: whole policy steps between the policy's action and the applied target.
-        seconds: steps * dt.
-        rms: relative residual RMS of q_target ~ a + b actions[t - k] per lag k = 0..MAX_LAG (the
-            delay is the minimum; ~0 for an exact echo).
-    """
-
-    steps: int
-    seconds: float
-    rms: tuple[float, ...]
-
-
-def action_delay(log: Log, max_lag: int = MAX_LAG) -> DelayEstimate:
-    """Lag between the policy's ``actions`` and the applied target ``q_target``: per joint the affine
-    fit q_target[t] = a + b actions[t - k] over windows without flagged samples, summed over joints;
-    the lag with the smallest residual wins. ValueError without the two channels."""
-    for ch in ("actions", "q_target"):
-        if ch not in log:
-            raise ValueError(f"action_delay: the log has no {ch!r} channel")
-    a, y = log["actions"], log["q_target"]
-    T = a.shape[0]
-    bad = log[INVALID][:, 0] > 0.5 if INVALID in log else np.zeros(T, bool)
-    rms = []
-    for k in range(max_lag + 1):
-        ok = np.ones(T, bool)
-        ok[:k] = False
-        for s in range(k + 1):  # no flagged sample in [t - k, t]
-            ok[s:] &= ~bad[:T - s] if s else ~bad
-        t = np.flatnonzero(ok)
-        num = den = 0.0
-        for j in range(a.shape[1]):
-            x, yy = a[t - k, j], y[t, j]
-            if np.std(x) == 0 or np.std(yy) == 0:
-                continue
-            X = np.stack([np.ones_like(x), x], axis=1)
-            coef = np.linalg.lstsq(X, yy, rcond=None)[0]
-            num += float(np.sum((yy - X @ coef) ** 2))
-            den += float(np.sum((yy - yy.mean()) ** 2))
-        rms.append(math.sqrt(num / den) if den > 0 else math.inf)
-    k = int(np.argmin(rms))
-    dt = float(np.median(np.diff(log.time)))
-    return DelayEstimate(k, k * dt, tuple(rms))
+def truth_of(plant: ActuatorParams, joint_names: Sequence[str]) -> list[dict]:
+    """The plant's effects as {name, joint, params} (what the identification is compared with)."""
+    spec = ActuatorSpec.build(plant, num_legs=len(joint_names) // plant.joints_per_leg, joint_names=joint_names)
+    return [{"name": i.name, "joint": joint_names[i.joint], "params": i.effect.to_dict(i.theta)} for i in spec.effects]
 
 
 # ---------------------------------------------------------------------------------------- truth vs fit
@@ -366,39 +195,6 @@ def compare_with_truth(fit: FitResult | None, truth: Sequence[Mapping[str, Any]]
     missed = [f"{t['name']}@{t['joint']}" for t in truth
               if t["joint"] in joint_names and (t["name"], t["joint"]) not in found]
     return rows, missed
-
-
-# ---------------------------------------------------------------------------------------- (c) retrain
-def train_on(task_name: str, env_overrides: Mapping[str, Any], *, seed: int, iterations: int, num_envs: int,
-             device: str, log_root: Path, run_name: str, resume: Path | None = None) -> Path:
-    """Train ``task_name`` on its env config + ``env_overrides`` (``iterations`` PPO iterations; with
-    ``resume`` a warm start: weights, optimizer and iteration counter from that checkpoint). Returns
-    the run folder (configs saved, as ``rl.train.train`` does)."""
-    from legged_tendon.envs.base.config import resolve
-    from legged_tendon.envs.base.legged_robot_config import runner_dict
-    from legged_tendon.envs.registry import get_task
-    from legged_tendon.rl.runner import Runner, save_configs
-    from legged_tendon.rl.runs import new_run_dir
-    from legged_tendon.rl.train import seed_everything
-
-    if iterations < 1 or num_envs < 1:
-        raise ValueError(f"iterations and num_envs must be >= 1, got {iterations}, {num_envs}")
-    task = get_task(task_name)
-    env_cfg = resolve(task.env_cfg, {"env.num_envs": num_envs, **env_overrides})
-    train_cfg = resolve(task.train_cfg, {"seed": seed, "runner.max_iterations": iterations,
-                                         "runner.run_name": run_name})
-    seed_everything(seed)
-    env = task.env_class(env_cfg, device=device, seed=seed)
-    runner_cfg = runner_dict(train_cfg)
-    run_dir = new_run_dir(train_cfg.runner.experiment_name, run_name, log_root)
-    save_configs(run_dir, task_name, env_cfg, runner_cfg,
-                 {"seed": seed, "iterations": iterations, "num_envs": num_envs, "device": device,
-                  "resume": str(resume) if resume else None, "env_overrides": dict(env_overrides)})
-    runner = Runner(env, runner_cfg, str(run_dir), device=device)
-    if resume is not None:
-        runner.load(str(resume), map_location=device)
-    runner.learn(iterations, init_at_random_ep_len=True)
-    return run_dir
 
 
 # ---------------------------------------------------------------------------------------- the loop
@@ -445,8 +241,8 @@ def close_loop(task: str, run_dir: Path, ckpt: Path, plant: Mapping[str, Any], c
     Args:
         task: the policy's task (its training model is the task's env config).
         run_dir, ckpt: the trained policy.
-        plant: the plant's env overrides (e.g. ``experiments.PLANT``); its ``plant.*`` keys are the truth
-            the identification is compared with.
+        plant: the plant's env overrides (``studies.budget.PLANT``: its ``actuator.file`` holds the effects the
+            identification is compared with).
         cfg: budget and settings.
         out: output folder (created).
         seed: evaluation / training seed.
@@ -459,33 +255,33 @@ def close_loop(task: str, run_dir: Path, ckpt: Path, plant: Mapping[str, Any], c
     progress(f"[close-loop] (a) plant rollout of {ckpt.name}: {cfg.id_envs} envs x {cfg.id_seconds} s")
     _, ro, env, _ = evaluate(task, run_dir, ckpt, {**eval_overrides(cfg.id_envs, nominal=True), **plant}, cfg.device,
                              cfg.id_seconds, seed)
-    if env.cfg.actuator.model != "coupled":
+    if not env.setup.spec.coupled_model:
         raise ValueError(f"close_loop: the plant must run the coupled chain, got actuator.model={env.cfg.actuator.model!r}")
-    params, names, policy_dt = env.actuator_params, list(env.joint_names), float(env.dt)
-    log = plant_log(ro, params, names, float(env.cfg.sim.dt), range(cfg.id_envs), robot=env.robot.name,
+    names = list(env.joint_names)
+    plant_params = env.setup.actuator_params
+    log = plant_log(ro, plant_params, names, float(env.physics_dt), range(cfg.id_envs), robot=env.robot.name,
                     elastic=str(env.cfg.actuator.elastic), sensors=cfg.sensors, seed=seed, task=task,
                     policy=str(ckpt))
     del env
+    model_params = _training_setup(task).actuator_params
     log_path = write_log(log, out / "plant_rollout.npz", overwrite=True)
     progress(f"[close-loop] (b) identification on {log.num_samples} samples ({log_path})")
-    ident = identify(replay_data(log, params), max_rounds=cfg.max_rounds, alpha=cfg.alpha,
+    ident = identify(replay_data(log, model_params), max_rounds=cfg.max_rounds, alpha=cfg.alpha,
                      progress=lambda s: progress(f"[close-loop]   {s}"))
-    delay = action_delay(log)
-    truth = plant_to_effects(plant, names, params, policy_dt)
+    truth = truth_of(plant_params, names)
     rows, missed = compare_with_truth(ident.fit, truth, names)
-    true_delay = round(sum(t["params"]["d"] for t in truth if t["name"] == "delay") / policy_dt)
-    toml_path, _ = export_params(params, list(ident.instances), ident.fit.estimates if ident.fit else [], names,
-                                 out / "actuators_identified.toml", overwrite=True)
     trusted, trust_notes = trusted_instances(ident.fit, names)
-    mapped = fitted_to_overrides(trusted, names, params, policy_dt, action_delay_s=delay.seconds, strict=False)
-    progress(f"[close-loop] identified {len(ident.instances)} effect instance(s) in {ident.wall_s:.1f} s, action "
-             f"delay {delay.steps} step(s); mapped to {mapped.overrides}")
+    toml_path, _ = export_params(model_params, trusted, ident.fit.estimates if ident.fit else [], names,
+                                 out / "actuators_identified.toml", overwrite=True)
+    progress(f"[close-loop] identified {len(ident.instances)} effect instance(s) in {ident.wall_s:.1f} s; "
+             f"{len(trusted)} exported to {toml_path}")
     runs: dict[str, dict] = {"original": {"run_dir": str(run_dir), "checkpoint": str(ckpt), "train_overrides": {}}}
-    arms = [("retrained", dict(mapped.overrides))] + ([("control", {})] if cfg.control else [])
+    arms = [("retrained", {"actuator.file": str(toml_path)})] + ([("control", {})] if cfg.control else [])
     for arm, over in arms:
         progress(f"[close-loop] (c) {arm}: warm start, {cfg.iterations} it x {cfg.num_envs} envs")
-        rd = train_on(task, over, seed=seed, iterations=cfg.iterations, num_envs=cfg.num_envs, device=cfg.device,
-                      log_root=out / "logs", run_name=f"{arm}_s{seed}", resume=ckpt)
+        rd = train_task(task, device=cfg.device, num_envs=cfg.num_envs, seed=seed, iterations=cfg.iterations,
+                        env_overrides=over, log_root=out / "logs", run_name=f"{arm}_s{seed}", resume_from=ckpt,
+                        progress=progress)
         runs[arm] = {"run_dir": str(rd), "checkpoint": str(find_checkpoint(rd)), "train_overrides": over}
     for arm, r in runs.items():
         if arm == "original" and original is not None:
@@ -499,15 +295,18 @@ def close_loop(task: str, run_dir: Path, ckpt: Path, plant: Mapping[str, Any], c
            "plant": dict(plant),
            "identification": {"log": str(log_path), "samples": int(log.num_samples),
                               "used_samples": int(ident.model.data.valid.sum()), "rows": rows, "missed": missed,
-                              "action_delay": {"steps": delay.steps, "seconds": delay.seconds, "rms": list(delay.rms),
-                                               "truth_steps": true_delay},
                               "ladder": [{"label": s.label, "k": s.k, "rss_held": s.rss_held, "accepted": s.accepted,
                                           "fit_held": s.fit_held} for s in ident.ladder],
                               "stop_reason": ident.stop_reason, "wall_s": ident.wall_s, "exported": str(toml_path),
-                              "mapped_overrides": mapped.overrides, "notes": trust_notes + list(mapped.notes)},
+                              "notes": trust_notes},
            "runs": runs, "wall_clock_s": time.time() - t0}
     (out / "close_loop.json").write_text(json.dumps(res, indent=1, default=float))
     return res
+
+
+def _training_setup(task: str) -> RobotSetup:
+    """The robot set-up of the task's training model (its own actuator file)."""
+    return RobotSetup.from_cfg(resolve(get_task(task).env_cfg))
 
 
 # ---------------------------------------------------------------------------------------- report
@@ -549,10 +348,9 @@ def report_section(results: Mapping[str, Mapping[str, Any]], metrics: Sequence[s
              f"Task {first['task']}, seeds {[r['seed'] for r in runs]}. (a) Each policy was rolled out on the plant "
              f"({c['id_envs']} envs x {c['id_seconds']} s, logged in the controller's view with the workbench's sensor "
              f"pipeline); (b) the workbench identified the plant from that log (actuator-domain replay, effects added "
-             f"in groups, up to {c['max_rounds']} rounds, alpha {c['alpha']}) and the action delay was measured from "
-             f"the command echo; (c) the fitted effects were mapped to env overrides (`legged_tendon.sysid.to_env`) "
-             f"and the policy was retrained from its checkpoint (warm start, {c['iterations']} more iterations x "
-             f"{c['num_envs']} envs) on the training model + the identified effects"
+             f"in groups, up to {c['max_rounds']} rounds, alpha {c['alpha']}); (c) the fitted effects were exported "
+             f"into a copy of the training model's actuator file and the policy was retrained on that file from its "
+             f"checkpoint (warm start, {c['iterations']} more iterations x {c['num_envs']} envs)"
              + ("; a control run got the same extra iterations on the unchanged training model" if c["control"] else "")
              + "; (d) every policy was evaluated on its training model and on the plant.", "",
              f"### Identified effects vs the plant (seed {first['seed']})", "",
@@ -564,20 +362,15 @@ def report_section(results: Mapping[str, Mapping[str, Any]], metrics: Sequence[s
         inside = "-" if r["inside"] is None else ("yes" if r["inside"] else "NO")
         lines.append(f"| {r['label']} | {r['param']} | {r['unit']} | {_num(r['truth'])} | {r['value']:.4g} | "
                      f"[{r['ci'][0]:.4g}, {r['ci'][1]:.4g}] | {inside} |")
-    d = idn["action_delay"]
-    lines.append(f"| action delay (command echo) | steps | policy steps | {d['truth_steps']} | {d['steps']} | "
-                 f"exact (relative residual {min(d['rms']):.1e}) | {'yes' if d['steps'] == d['truth_steps'] else 'NO'} |")
     lines.append("")
     counts = []
     for r in runs:
         rows = [x for x in r["identification"]["rows"] if x["inside"] is not None]
         counts.append(f"seed {r['seed']}: {sum(x['inside'] for x in rows)} of {len(rows)} inside, missed "
-                      f"{', '.join(r['identification']['missed']) or 'none'}, delay "
-                      f"{r['identification']['action_delay']['steps']} (true "
-                      f"{r['identification']['action_delay']['truth_steps']})")
+                      f"{', '.join(r['identification']['missed']) or 'none'}")
     lines += ["Over seeds: " + "; ".join(counts) + ".", ""]
     if idn["notes"]:
-        lines += ["Mapping notes: " + "; ".join(idn["notes"]) + ".", ""]
+        lines += ["Export notes: " + "; ".join(idn["notes"]) + ".", ""]
     g = gap_table(runs, metrics)
     arms = [(a, t) for a, t in ARMS if a in g]
     lines += ["### Model-to-plant gap before and after (plant - training model; mean +- std over seeds)", "",

@@ -32,15 +32,17 @@ from __future__ import annotations
 
 import time as _time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
+from legged_tendon.actuator.spec import ActuatorSpec
 from legged_tendon.assets.actuator_params import ActuatorParams
+from legged_tendon.envs.base.setup import RobotSetup
 from legged_tendon.measurements import Log, LogError, validate_log
-from legged_tendon.sysid.newton_candidates import CandidateScores, normalise_candidate, world_params
-from legged_tendon.sysid.newton_result import ShootingResult, block_split, prediction_channels, quat_to_rpy
+from legged_tendon.sysid.newton.candidates import CandidateScores, candidate_spec, normalise_candidate, world_params
+from legged_tendon.sysid.newton.result import ShootingResult, block_split, prediction_channels, quat_to_rpy
 from legged_tendon.sysid.phases import phase_labels
 from legged_tendon.sysid.replay import Prediction
 
@@ -112,53 +114,27 @@ def default_device() -> str:
 
 
 # ------------------------------------------------------------------------------------------ task set-up
-@dataclass(frozen=True)
-class TaskSetup:
-    """What the replay takes from a task config: robot files, default pose, chain and physics settings."""
-
-    task: str
-    mjcf: Any
-    joint_names: tuple[str, ...]
-    default_q: np.ndarray
-    base_height: float
-    params: ActuatorParams
-    control_type: str
-    kp: tuple[float, ...]
-    kd: tuple[float, ...]
-    actuator: dict
-    sim: dict
-
-
-def task_setup(task: str, params: ActuatorParams | None = None) -> TaskSetup:
-    """Read the task's config (no simulator is built); ``params`` overrides the robot's actuators.toml."""
-    from legged_tendon import ROBOTS_DIR
-    from legged_tendon.assets.actuator_params import load_actuator_params
-    from legged_tendon.assets.mjcf_writer import standing_height
-    from legged_tendon.assets.robot_params import JOINT_NAMES, LEG_NAMES, load_robot_params
+def task_setup(task: str, params: ActuatorParams | None = None) -> RobotSetup:
+    """The task's robot set-up (no simulator is built), the same the env uses; ``params`` replaces the actuator
+    file's contents (their ``[[effects]]`` included)."""
     from legged_tendon.envs.base.config import resolve
     from legged_tendon.envs.registry import get_task
 
-    cfg = resolve(get_task(task).env_cfg)
-    folder = ROBOTS_DIR / cfg.asset.robot
-    robot = load_robot_params(folder / "robot.toml")
+    setup = RobotSetup.from_cfg(resolve(get_task(task).env_cfg))
     if params is None:
-        params = load_actuator_params(folder / "actuators.toml")
-        if cfg.actuator.bound_mode is not None:
-            params = params.replace(bound_mode=cfg.actuator.bound_mode)
-    names = tuple(f"{s}_{j}" for s in LEG_NAMES for j in JOINT_NAMES)
-    default_q = np.array([robot.default_angle(s, j) for s in LEG_NAMES for j in JOINT_NAMES])
-    h = cfg.init_state.base_height
-    per_joint = lambda d: tuple(float(d[j]) for j in JOINT_NAMES)
-    a = cfg.actuator
-    return TaskSetup(task=task, mjcf=folder / f"{robot.name}.xml", joint_names=names, default_q=default_q,
-                     base_height=float(standing_height(robot) + 0.002 if h is None else h), params=params,
-                     control_type=str(cfg.control.control_type), kp=per_joint(cfg.control.stiffness),
-                     kd=per_joint(cfg.control.damping),
-                     actuator={"model": a.model, "clip_mode": a.clip_mode, "elastic": a.elastic,
-                               "apply_motor_error": bool(a.apply_motor_error)},
-                     sim={"dt": float(cfg.sim.dt), "solver": cfg.sim.solver, "iterations": int(cfg.sim.iterations),
-                          "ls_iterations": int(cfg.sim.ls_iterations), "njmax": int(cfg.sim.njmax),
-                          "nconmax": int(cfg.sim.nconmax), "cone": cfg.sim.cone})
+        return setup
+    spec = ActuatorSpec.build(params, setup.spec.use, setup.spec.num_legs, setup.joint_names)
+    return replace(setup, actuator_params=params, spec=spec)
+
+
+def replay_spec(setup: RobotSetup, control_type: str) -> ActuatorSpec:
+    """The chain the replay runs: the task's, taking logged commands (P: joint targets in rad, T: motor torques
+    in N*m) with action scale 1 around a zero default pose."""
+    u = setup.spec.use
+    M = setup.spec.M
+    use = replace(u, control_type=control_type, action_scale=(1.0,) * M, default_q=(0.0,) * M)
+    return ActuatorSpec.build(setup.actuator_params, use, setup.spec.num_legs, setup.joint_names,
+                              effects=setup.spec.effects)
 
 
 def command_timing(log: Log, cfg: ShootingConfig) -> str:
@@ -178,7 +154,7 @@ class NewtonBackend:
     """Whole-robot k-step multiple shooting in Newton; ``predict`` gives the joint Prediction.
 
     Args:
-        candidates: parameter dicts (see ``newton_candidates``); None = the nominal model only.
+        candidates: parameter dicts (see ``sysid.newton.candidates``); None = the nominal model only.
         config: shooting configuration.
         params: actuator parameters (None: the task robot's actuators.toml).
         select: which candidate ``predict`` returns: "best" (lowest *training* cost; the held-out
@@ -234,7 +210,7 @@ class NewtonBackend:
         src = source or str(log.meta.get("source", "log"))
         task = cfg.task or (log.meta.get("task") if isinstance(log.meta.get("task"), str) else None) or "biped_jump"
         setup = task_setup(task, self.params)
-        ctype = cfg.control_type or setup.control_type
+        ctype = cfg.control_type or setup.spec.use.control_type
         cmd_name = COMMAND[ctype]
         needed = list(STATE_CHANNELS) + [cmd_name]
         # only the channels the replay reads are checked (a T-mode rollout's q_target is not a target)
@@ -245,10 +221,11 @@ class NewtonBackend:
         if k > T - 1:
             raise ValueError(f"k: {k} samples per window do not fit a log of {T} samples (need k <= {T - 1})")
         dt = 1.0 / log.rate_hz
-        substeps = max(1, round(dt / (cfg.physics_dt or setup.sim["dt"])))
+        substeps = max(1, round(dt / (cfg.physics_dt or setup.physics_dt)))
         timing = command_timing(log, cfg)
         D = len(setup.joint_names)
-        cands = [normalise_candidate(c, setup.params, D) for c in self.candidates]
+        spec = candidate_spec(replay_spec(setup, ctype), self.candidates)
+        cands = [normalise_candidate(c, spec) for c in self.candidates]
         C = len(cands)
         # windows, their commands and start states
         starts = np.arange(0, T - 1, k)
@@ -272,8 +249,7 @@ class NewtonBackend:
         # all (candidate, window) pairs, candidate-major, in batches of at most max_worlds worlds
         pairs = np.stack(np.meshgrid(np.arange(C), np.arange(W), indexing="ij"), -1).reshape(-1, 2)
         n_eng = min(len(pairs), cfg.max_worlds)
-        friction = any(np.any(c["coulomb"] != 0) or np.any(c["viscous"] != 0) for c in cands)
-        engine = self._engine(setup, ctype, dt, substeps, n_eng, friction)
+        engine = self._engine(task, setup, spec, dt, substeps, n_eng)
         t0 = _time.perf_counter()
         traj_q = np.empty((len(pairs), k + 1, full_q.shape[1]))
         traj_qd = np.empty((len(pairs), k + 1, full_qd.shape[1]))
@@ -305,25 +281,23 @@ class NewtonBackend:
                               command_timing=timing, control_type=ctype, substeps=substeps,
                               cost_channels=tuple(cfg.cost_channels))
 
-    def _engine(self, setup: TaskSetup, ctype: str, dt: float, substeps: int, n: int, friction: bool):
-        from legged_tendon.kernels.chain import ChainConfig
+    def _engine(self, task: str, setup: RobotSetup, spec: ActuatorSpec, dt: float, substeps: int, n: int):
+        from legged_tendon.envs.base.config import resolve
+        from legged_tendon.envs.registry import get_task
         from legged_tendon.sim.world import SimSettings
-        from legged_tendon.sysid.newton_shooting import ShootingEngine
+        from legged_tendon.sysid.newton.shooting import ShootingEngine
 
-        M = setup.params.joints_per_leg
-        chain_cfg = ChainConfig(control_type=ctype, action_scale=(1.0,) * M, kp=setup.kp, kd=setup.kd,
-                                default_q=(0.0,) * M, **setup.actuator)
-        sim = dict(setup.sim)
-        sim.pop("dt")
-        settings = SimSettings(dt=dt, substeps=substeps, **sim)
-        key = (setup.task, self.params is None, chain_cfg, settings, n, friction, self.config.device,
-               self.config.use_graph)
+        sim = resolve(get_task(task).env_cfg).sim
+        settings = SimSettings(control_dt=dt, substeps=substeps, solver=sim.solver, iterations=int(sim.iterations),
+                               ls_iterations=int(sim.ls_iterations), njmax=int(sim.njmax), nconmax=int(sim.nconmax),
+                               cone=sim.cone)
+        layout = tuple((i.name, i.joint) for i in spec.effects)
+        key = (task, self.params is None, spec.use, layout, settings, n, self.config.device, self.config.use_graph)
         cached = self._engines.get(key)
         if cached is None or (self.params is not None and cached[0] is not self.params):
             self._engines.clear()  # one engine at a time: each holds a full Newton model
-            engine = ShootingEngine(setup.mjcf, setup.default_q, setup.base_height, setup.params, chain_cfg, settings,
-                                    n, friction=friction, device=self.config.device or default_device(),
-                                    use_graph=self.config.use_graph)
+            engine = ShootingEngine(setup.mjcf_path, setup.default_q, setup.base_height, spec, settings, n,
+                                    device=self.config.device or default_device(), use_graph=self.config.use_graph)
             cached = self._engines[key] = (self.params, engine)
         return cached[1]
 

@@ -2,16 +2,13 @@
 replay given commands through the actuator chain for k samples (multiple shooting).
 
 One :class:`ShootingEngine` holds one :class:`~legged_tendon.sim.world.RobotWorlds` and one
-:class:`~legged_tendon.kernels.chain.ActuatorChain` of ``num_envs`` worlds with per-world chain
-parameters (one world = one (window, candidate) pair). ``run`` writes the start states, re-initialises
-the solver for every world, sets the chain's previous applied torque, then for each of the k samples:
-copies that sample's command into the chain's action buffer and advances one control step (substeps x
-(chain -> optional joint friction -> physics)); the control step is a captured graph (CUDA graph, or a
-Warp CPU graph) replayed k times. Trajectories stay on the device until the end of ``run``.
-
-Joint friction (optional, per world): tau_j' = tau_j - F_c tanh(qd / SIGN_VELOCITY) - b qd (N*m), the
-plant's ``coulomb_viscous`` law (``kernels.plant_effects_ref``) with per-world instead of per-joint-only
-parameters; reference: :func:`joint_friction_ref`.
+:class:`~legged_tendon.actuator.warp_chain.WarpChain` (the simulator's chain, effects included) of
+``num_envs`` worlds with per-world chain parameters (one world = one (window, candidate) pair). ``run``
+writes the start states, re-initialises the solver for every world, resets the chain's memory and sets
+its previous applied torque, then for each of the k samples: copies that sample's command into the
+chain's action buffer and advances one control step (substeps x (chain -> physics)); the control step
+is a captured graph (CUDA graph, or a Warp CPU graph) replayed k times. Trajectories stay on the
+device until the end of ``run``.
 """
 
 from __future__ import annotations
@@ -23,49 +20,28 @@ from typing import Any
 import numpy as np
 import warp as wp
 
-from legged_tendon.assets.actuator_params import ActuatorParams
-from legged_tendon.kernels.chain import ActuatorChain, ChainConfig
-from legged_tendon.kernels.plant_effects_ref import SIGN_VELOCITY
+from legged_tendon.actuator.spec import ActuatorSpec
+from legged_tendon.actuator.warp_chain import WarpChain
 from legged_tendon.sim.world import RobotWorlds, SimSettings
-
-
-@wp.kernel
-def joint_friction_kernel(tau_j: wp.array2d(dtype=float), qd: wp.array2d(dtype=float),
-                          coulomb: wp.array2d(dtype=float), viscous: wp.array2d(dtype=float), v_s: float,
-                          joint_f: wp.array2d(dtype=float)):
-    env, c = wp.tid()
-    v = qd[env, c]
-    joint_f[env, c] = tau_j[env, c] - coulomb[env, c] * wp.tanh(v / v_s) - viscous[env, c] * v
-
-
-def joint_friction_ref(tau_j: np.ndarray, qd: np.ndarray, coulomb: np.ndarray, viscous: np.ndarray) -> np.ndarray:
-    """NumPy reference of ``joint_friction_kernel``: joint torque after friction, (N, D) in N*m."""
-    return tau_j - coulomb * np.tanh(qd / SIGN_VELOCITY) - viscous * qd
 
 
 @dataclass(frozen=True)
 class WorldParams:
-    """Per-world chain and friction parameters (N = number of worlds, D joints).
+    """Per-world chain parameters (N worlds, D joints, the spec's S effects with P parameters each).
 
     Attributes:
         K: (N,) tendon stiffness, N/m.
         lam: (N, D) motor attenuation lambda in [0, 1).
         eps: (N,) velocity regulariser of the torque bound, rad/s.
         strength: (N, D) motor strength factor.
-        coulomb: (N, D) joint Coulomb friction, N*m.
-        viscous: (N, D) joint viscous friction, N*m*s/rad.
+        theta: (N, S, P) effect parameters (the chain's layout).
     """
 
     K: np.ndarray
     lam: np.ndarray
     eps: np.ndarray
     strength: np.ndarray
-    coulomb: np.ndarray
-    viscous: np.ndarray
-
-    @property
-    def has_friction(self) -> bool:
-        return bool(np.any(self.coulomb != 0) or np.any(self.viscous != 0))
+    theta: np.ndarray
 
 
 class ShootingEngine:
@@ -75,33 +51,29 @@ class ShootingEngine:
         mjcf: robot MJCF.
         default_joint_q: (D,) joint angles the worlds are built in, rad (overwritten by ``run``).
         base_height: base height the worlds are built at, m.
-        params: actuator parameters of the chain.
-        chain_cfg: how the chain maps the commands (P: joint targets in rad with action_scale 1 and
-            default_q 0; T: motor torques in N*m with action_scale 1).
-        settings: physics settings (dt = the log's sample period, substeps per sample).
+        spec: the actuator spec (how the chain maps the commands: P with action_scale 1 and default_q
+            0 takes joint targets in rad, T with action_scale 1 takes motor torques in N*m; its effects
+            are simulated with per-world parameters).
+        settings: physics settings (control_dt = the log's sample period, substeps per sample).
         num_envs: number of worlds.
-        friction: add the per-world joint-friction kernel after the chain.
         device: Warp device.
         use_graph: replay the control step from a captured graph.
     """
 
-    def __init__(self, mjcf: str | Path, default_joint_q: np.ndarray, base_height: float, params: ActuatorParams,
-                 chain_cfg: ChainConfig, settings: SimSettings, num_envs: int, friction: bool = False,
-                 device: Any = None, use_graph: bool = True):
+    def __init__(self, mjcf: str | Path, default_joint_q: np.ndarray, base_height: float, spec: ActuatorSpec,
+                 settings: SimSettings, num_envs: int, device: Any = None, use_graph: bool = True):
         if num_envs < 1:
             raise ValueError(f"num_envs: expected >= 1 worlds, got {num_envs}")
         self.num_envs = int(num_envs)
-        self.friction = bool(friction)
+        self.spec = spec
         self.worlds = w = RobotWorlds(mjcf, self.num_envs, np.asarray(default_joint_q, dtype=np.float64),
                                       base_height, settings, device)
         self.device = w.device
         self.D = w.dofs
         self.coords = w.coords
-        self.chain = ActuatorChain(params, chain_cfg, self.num_envs, self.D // params.joints_per_leg, self.device)
+        self.chain = WarpChain(spec, self.num_envs, self.device, dt=settings.physics_dt)
         n, d, dev = self.num_envs, self.D, self.device
         self.actions = wp.zeros((n, d), dtype=float, device=dev)
-        self.coulomb = wp.zeros((n, d), dtype=float, device=dev)
-        self.viscous = wp.zeros((n, d), dtype=float, device=dev)
         self.world_mask = wp.array(np.r_[np.ones(n, dtype=bool), False], dtype=wp.bool, device=dev)
         self._traj: tuple[wp.array, wp.array] | None = None
         self.graph = None
@@ -112,28 +84,13 @@ class ShootingEngine:
                 self._step()
             self.graph = cap.graph
 
-    def _actuate(self) -> None:
-        w, ch = self.worlds, self.chain
-        ch.step(w.q, w.qd, self.actions, w.joint_f)
-        if self.friction:
-            wp.launch(joint_friction_kernel, dim=(self.num_envs, self.D),
-                      inputs=[ch.buffers["tau_j"], w.qd, self.coulomb, self.viscous, float(SIGN_VELOCITY)],
-                      outputs=[w.joint_f], device=self.device)
-
     def _step(self) -> None:
-        self.worlds.step(self._actuate)
+        w, ch = self.worlds, self.chain
+        w.step(lambda: ch.step(w.q, w.qd, self.actions, w.joint_f))
 
     def set_params(self, p: WorldParams) -> None:
-        """Per-world chain parameters and friction (host arrays, see :class:`WorldParams`)."""
-        n, d = self.num_envs, self.D
-        self.chain.set_env_params(K=p.K, lam=p.lam, eps=p.eps, strength=p.strength)
-        for name, arr in (("coulomb", p.coulomb), ("viscous", p.viscous)):
-            a = np.asarray(arr, dtype=np.float64)
-            if a.shape != (n, d) or not np.all(np.isfinite(a)) or np.any(a < 0):
-                raise ValueError(f"{name}: expected finite non-negative values of shape {(n, d)}, got shape {a.shape}")
-            if np.any(a != 0) and not self.friction:
-                raise ValueError(f"{name}: this engine was built without joint friction (friction=False)")
-            getattr(self, name).assign(a.astype(np.float32))
+        """Per-world chain parameters (host arrays, see :class:`WorldParams`); ValueError names a bad one."""
+        self.chain.set_env_params(K=p.K, lam=p.lam, eps=p.eps, strength=p.strength, theta=p.theta)
 
     def run(self, joint_q0: np.ndarray, joint_qd0: np.ndarray, tau_prev0: np.ndarray, commands: np.ndarray
             ) -> tuple[np.ndarray, np.ndarray]:
@@ -167,6 +124,7 @@ class ShootingEngine:
         w.joint_q.assign(q0.astype(np.float32))
         w.joint_qd.assign(np.asarray(joint_qd0, dtype=np.float32))
         w.reset_worlds(self.world_mask)
+        self.chain.reset()
         self.chain.tau_prev.assign(np.asarray(tau_prev0, dtype=np.float32))
         cmd_dev = wp.array(cmd, dtype=float, device=dev)
         if self._traj is None or self._traj[0].shape[0] != k + 1:

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from legged_tendon.sysid.newton_candidates import CandidateScores
+from legged_tendon.sysid.newton.candidates import CandidateScores
 from legged_tendon.sysid.replay import Prediction
 
 JOINT_UNITS = {"q": "rad", "qd": "rad/s"}

@@ -1,0 +1,31 @@
+"""Sensor effects (stage "sensor", joint columns): joint-torque sensor offset and scale."""
+
+from __future__ import annotations
+
+import warp as wp
+
+from legged_tendon.actuator.effects.base import Effect, Param
+from legged_tendon.actuator.effects.context import ChainCtx
+
+
+@wp.func
+def sensor_offset_scale_wp(c: ChainCtx, env: int, leg: int, col: int, slot: int):
+    c.tau_j_meas[env, col] = (1.0 + c.theta[env, slot, 0]) * c.tau_j_meas[env, col] + c.theta[env, slot, 1]
+
+
+class SensorOffsetScale(Effect):
+    """Offset and scale error of the joint-torque sensor: y = (1 + s) tau_j + o."""
+
+    name = "sensor_offset_scale"
+    title = "sensor offset / scale"
+    stages = ("sensor",)
+    index = "joint"
+    params = (Param("scale", "1", -0.5, 0.5, 0.0, ((-0.12, -0.05), (0.05, 0.12)), doc="relative scale error"),
+              Param("offset", "N*m", -20.0, 20.0, 0.0, ((-2.0, -0.5), (0.5, 2.0)), doc="offset"))
+    channels = ("tau_j",)
+    description = "The joint-torque sensor reads y = (1 + scale) tau_j + offset (the physics is unchanged)."
+    warp = {"sensor": sensor_offset_scale_wp}
+
+    def apply(self, stage, sig, theta, joint, inputs):
+        x = sig.tau_j_meas[:, :, joint]
+        sig.tau_j_meas[:, :, joint] = (1.0 + theta[:, 0][:, None]) * x + theta[:, 1][:, None]
