@@ -1,6 +1,10 @@
-"""The fused actuator chain (one launch per substep) against ``chain_ref`` and hand-derived cases:
-P and T control, coupled and direct models, elastic modes, clip modes, per-env parameters,
-the soft-limit penalty, masked resets and input validation."""
+"""The fused actuator chain (``actuator.warp_chain.WarpChain``, one launch per substep) against the NumPy
+backend (``actuator.numpy_chain.chain_step``) and hand-derived cases: P and T control, coupled and direct
+models, elastic modes (encoder compliance), clip modes, box mappings, the ankle's own pulley radius,
+per-env parameters, the soft-limit penalty, the action stage, masked resets and input validation.
+
+Both backends are built from an ``ActuatorSpec`` of the committed parameter file and a ``ChainUse``
+written in the test; the NumPy side never reads the Warp chain's state."""
 
 from __future__ import annotations
 
@@ -12,24 +16,38 @@ import torch
 import warp as wp
 from conftest import N_ENVS, NUM_LEGS, D, M, assert_close32, to_wp
 
-from legged_tendon.kernels import ActuatorChain, ChainConfig
-from legged_tendon.kernels.chain import BUFFERS
-from legged_tendon.kernels.chain_ref import actuator_chain_ref
+from legged_tendon.actuator.numpy_chain import chain_step
+from legged_tendon.actuator.spec import ActuatorSpec, ChainUse
+from legged_tendon.actuator.warp_chain import BUFFERS, WarpChain
 
-KNEE = 3
+KNEE, ANKLE = 3, 4
 T_SCALE = (60.0,) * M  # N*m per unit action in T mode: commands reach the bounds
 
 
-def make_chain(params, device, n=N_ENVS, **cfg) -> ActuatorChain:
+def chain_use(**cfg) -> ChainUse:
     if cfg.get("control_type") == "T" and "action_scale" not in cfg:
         cfg["action_scale"] = T_SCALE
-    return ActuatorChain(params, ChainConfig(**cfg), n, NUM_LEGS, device)
+    return ChainUse(**cfg)
 
 
-def randomise_env_params(chain: ActuatorChain, rng: np.random.Generator) -> None:
+def make_chain(params, device, n=N_ENVS, **cfg) -> tuple[WarpChain, ChainUse]:
+    """A Warp chain of ``params`` used as ``ChainUse(**cfg)``, and that use (for the reference's own spec)."""
+    use = chain_use(**cfg)
+    return WarpChain(ActuatorSpec.build(params, use, num_legs=NUM_LEGS), n, device), use
+
+
+def f32(x: np.ndarray) -> np.ndarray:
+    """float64 values exactly representable in float32 (what the device arrays hold)."""
+    return np.asarray(x, dtype=np.float32).astype(np.float64)
+
+
+def randomise_env_params(chain: WarpChain, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """Random per-env K, lam, eps, strength written into the chain; returns the same host arrays."""
     n = chain.num_envs
-    chain.set_env_params(K=rng.uniform(3e5, 1e6, size=n), lam=rng.uniform(0.05, 0.1, size=(n, D)),
-                         eps=rng.uniform(0.01, 0.1, size=n), strength=rng.uniform(0.8, 1.2, size=(n, D)))
+    env = {"K": f32(rng.uniform(3e5, 1e6, size=n)), "lam": f32(rng.uniform(0.05, 0.1, size=(n, D))),
+           "eps": f32(rng.uniform(0.01, 0.1, size=n)), "strength": f32(rng.uniform(0.8, 1.2, size=(n, D)))}
+    chain.set_env_params(**env)
+    return env
 
 
 def random_state(rng: np.random.Generator, n: int = N_ENVS) -> dict[str, np.ndarray]:
@@ -37,7 +55,7 @@ def random_state(rng: np.random.Generator, n: int = N_ENVS) -> dict[str, np.ndar
             "actions": rng.uniform(-1.5, 1.5, size=(n, D)), "tau_prev": rng.uniform(-50.0, 50.0, size=(n, D))}
 
 
-def step(chain: ActuatorChain, s: dict[str, np.ndarray], device: str, m_meas: np.ndarray | None = None):
+def step(chain: WarpChain, s: dict[str, np.ndarray], device: str, m_meas: np.ndarray | None = None):
     """Run one step from state ``s``; returns (buffers, penalty, joint_f) as float64 arrays."""
     chain.tau_prev.assign(s["tau_prev"].astype(np.float32))
     joint_f = wp.zeros((chain.num_envs, D), dtype=float, device=device)
@@ -47,20 +65,30 @@ def step(chain: ActuatorChain, s: dict[str, np.ndarray], device: str, m_meas: np
     return bufs, chain.penalty.numpy().astype(np.float64), joint_f.numpy().astype(np.float64)
 
 
-def reference(chain: ActuatorChain, s: dict[str, np.ndarray], m_meas: np.ndarray | None = None):
-    f = {k: v.astype(np.float32).astype(np.float64) for k, v in s.items()}
-    mm = None if m_meas is None else m_meas.astype(np.float32).astype(np.float64)
-    return actuator_chain_ref(chain, f["q"], f["qd"], f["actions"], f["tau_prev"], m_meas=mm)
+def reference(params, use: ChainUse, s: dict[str, np.ndarray], env: dict[str, np.ndarray] | None = None,
+              m_meas: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """``chain_step`` on a spec built here from ``params`` and ``use``, on the float32-rounded state."""
+    spec = ActuatorSpec.build(params, use, num_legs=NUM_LEGS)
+    f = {k: f32(v) for k, v in s.items()}
+    mm = None if m_meas is None else f32(m_meas)
+    return chain_step(spec, f["q"], f["qd"], f["actions"], f["tau_prev"], m_meas=mm, **(env or {}))
 
 
-def compare(got: dict, pen: np.ndarray, want: dict, tag: str) -> None:
+def compare(got: dict, pen: np.ndarray, want: dict, tag: str, scales: dict | None = None) -> None:
     # e1, e2 are differences of encoder-implied angles: float32 rounding scales with the angles,
     # not with the (possibly zero) difference; dtau_e is e1 times K r^2 (<= 1e6 N/m * (0.015 m)^2)
     pos = float(np.abs(want["m_pos"]).max() + np.abs(want["m_target"]).max())
-    scales = {"e1": pos, "e2": pos, "dtau_e": 1e6 * 0.015**2 * pos}
+    sc = {"e1": pos, "e2": pos, "dtau_e": 1e6 * 0.015**2 * pos, **(scales or {})}
+    assert set(BUFFERS) <= set(want), f"{tag}: reference lacks {set(BUFFERS) - set(want)}"
     for name in BUFFERS:
-        assert_close32(got[name], want[name], scale=scales.get(name), rtol=1e-4, name=f"{tag}: {name}")
+        assert_close32(got[name], want[name], scale=sc.get(name), rtol=1e-4, name=f"{tag}: {name}")
     assert_close32(pen, want["penalty"], rtol=1e-4, name=f"{tag}: penalty")
+
+
+def leg_apply(mat: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """y[:, leg] = mat @ x[:, leg] for (N, L*M) x (written here, not the library's)."""
+    n = x.shape[0]
+    return np.einsum("ij,nlj->nli", mat, x.reshape(n, NUM_LEGS, M)).reshape(n, D)
 
 
 # ---------------------------------------------------------------------------------------- vs reference
@@ -70,17 +98,25 @@ CASES = list(itertools.product(("P", "T"), ("coupled", "direct"), ("none", "stre
 
 @pytest.mark.parametrize("control_type, model, elastic, clip_mode", CASES)
 def test_fused_chain_matches_reference(params, device, rng, control_type, model, elastic, clip_mode):
-    chain = make_chain(params, device, control_type=control_type, model=model, elastic=elastic, clip_mode=clip_mode)
-    randomise_env_params(chain, rng)
+    chain, use = make_chain(params, device, control_type=control_type, model=model, elastic=elastic,
+                            clip_mode=clip_mode)
+    env = randomise_env_params(chain, rng)
     s = random_state(rng)
     got, pen, joint_f = step(chain, s, device)
-    want = reference(chain, s)
+    # the direct model has no error model: lambda is not part of it (the spec's lam is 0)
+    ref_env = env if model == "coupled" else {**env, "lam": None}
+    want = reference(params, use, s, ref_env)
     compare(got, pen, want, f"{control_type}/{model}/{elastic}/{clip_mode}")
     np.testing.assert_array_equal(joint_f, got["tau_j"])
+    np.testing.assert_array_equal(got["tau_j_meas"], got["tau_j"])  # no sensor effects
     np.testing.assert_array_equal(chain.tau_prev.numpy(), got["tau_m"].astype(np.float32))
+    if model == "direct":
+        np.testing.assert_array_equal(got["dtau"], 0.0)
+        np.testing.assert_array_equal(got["enc"], 0.0)
     # the random batch reaches the clip bound in some envs and stays inside it in others
     clipped = np.abs(got["tau_cmd"]) > got["tau_m_bound"]
     assert clipped.any() and (~clipped).any()
+    np.testing.assert_array_equal(got["u"], np.clip(got["tau_cmd"], -got["tau_m_bound"], got["tau_m_bound"]))
 
 
 @pytest.mark.parametrize("bound_mode, box_mapping, delta_sign", [
@@ -89,22 +125,126 @@ def test_fused_chain_matches_reference(params, device, rng, control_type, model,
 def test_fused_chain_bound_variants(params, device, rng, bound_mode, box_mapping, delta_sign):
     p = params.replace(bound_mode=bound_mode, box_mapping=box_mapping, delta_sign=delta_sign)
     for control_type in ("P", "T"):
-        chain = make_chain(p, device, control_type=control_type)
-        randomise_env_params(chain, rng)
+        chain, use = make_chain(p, device, control_type=control_type)
+        env = randomise_env_params(chain, rng)
         s = random_state(rng)
         got, pen, _ = step(chain, s, device)
-        compare(got, pen, reference(chain, s), f"{bound_mode}/{box_mapping}/{delta_sign}/{control_type}")
+        compare(got, pen, reference(p, use, s, env), f"{bound_mode}/{box_mapping}/{delta_sign}/{control_type}")
 
 
 def test_measured_motor_positions(params, device, rng):
-    """Replay path: m_meas replaces the simulated encoders."""
-    chain = make_chain(params, device, control_type="P")
-    randomise_env_params(chain, rng)
+    """Replay path: m_meas replaces the simulated encoders (enc = m_meas - A^T q)."""
+    chain, use = make_chain(params, device, control_type="P")
+    env = randomise_env_params(chain, rng)
     s = random_state(rng)
     m_meas = rng.uniform(-3.0, 3.0, size=(N_ENVS, D))
     got, pen, _ = step(chain, s, device, m_meas=m_meas)
     np.testing.assert_allclose(got["m_pos"], m_meas.astype(np.float32))
-    compare(got, pen, reference(chain, s, m_meas=m_meas), "m_meas")
+    rigid = leg_apply(params.torque_map().T, f32(s["q"]))
+    assert_close32(got["enc"], f32(m_meas) - rigid, scale=float(np.abs(m_meas).max() + np.abs(rigid).max()),
+                   name="enc = m_meas - A^T q")
+    want = reference(params, use, s, env, m_meas=m_meas)
+    compare(got, pen, want, "m_meas", scales={"enc": float(np.abs(want["m_pos"]).max() + np.abs(rigid).max())})
+
+
+# ---------------------------------------------------------------------------------------- box mapping
+def test_box_mapping_changes_the_motor_bound(params, device, rng):
+    """abs (|A^-1| b_j) and inscribed (min_i b_j[i] / sum_j |A_ij|) give different motor bounds from the
+    same joint bound box; each backend follows the file's box_mapping."""
+    A = params.torque_map()
+    peak_m = np.tile(params.peak_torque, NUM_LEGS)
+    # at rest (qd = 0, no torque error) the joint box is b_j = k * peak (P k^2 / eps is far above it)
+    b_j = params.k * params.peak_torque
+    want_abs = np.minimum(np.tile(np.abs(np.linalg.inv(A)) @ b_j, NUM_LEGS), peak_m)
+    rows = np.abs(A).sum(axis=1)
+    ins = np.array([min(b_j[i] / rows[i] for i in range(M) if A[i, j] != 0.0) for j in range(M)])
+    want_ins = np.minimum(np.tile(ins, NUM_LEGS), peak_m)
+    assert np.abs(want_abs - want_ins).max() > 1.0  # the committed A tells the two mappings apart
+    rest = {k: np.zeros((4, D)) for k in ("q", "qd", "tau_prev")}
+    rest["actions"] = rng.uniform(-1.0, 1.0, size=(4, D))
+    s = random_state(rng)
+    n = N_ENVS
+    env = {"K": f32(rng.uniform(3e5, 1e6, size=n)), "lam": f32(rng.uniform(0.05, 0.1, size=(n, D))),
+           "eps": f32(rng.uniform(0.01, 0.1, size=n)), "strength": f32(rng.uniform(0.8, 1.2, size=(n, D)))}
+    got_b, ref_b = {}, {}
+    for mapping, want in (("abs", want_abs), ("inscribed", want_ins)):
+        p = params.replace(box_mapping=mapping)
+        chain, use = make_chain(p, device, n=4, control_type="T", elastic="none")
+        got, _, _ = step(chain, rest, device)
+        np.testing.assert_allclose(got["tau_m_bound"], np.tile(want, (4, 1)), rtol=1e-6, err_msg=mapping)
+        np.testing.assert_allclose(reference(p, use, rest)["tau_m_bound"], np.tile(want, (4, 1)), rtol=1e-12,
+                                   err_msg=f"{mapping} (NumPy)")
+        # random batch: both backends, each with this mapping
+        chain, use = make_chain(p, device, n=n, control_type="P")
+        chain.set_env_params(**env)  # the same envs and states for both mappings
+        got, pen, _ = step(chain, s, device)
+        want_r = reference(p, use, s, env)
+        compare(got, pen, want_r, f"box_mapping={mapping}")
+        got_b[mapping], ref_b[mapping] = got["tau_m_bound"], want_r["tau_m_bound"]
+    ref_diff = ref_b["abs"] - ref_b["inscribed"]
+    moved = np.abs(ref_diff) > 1e-3 * np.abs(ref_b["abs"]).max()
+    assert moved.mean() > 0.2, "the mapping barely changes the NumPy bound on the random batch"
+    assert_close32(got_b["abs"] - got_b["inscribed"], ref_diff, scale=float(np.abs(ref_b["abs"]).max()), rtol=1e-4,
+                   name="abs - inscribed")
+
+
+# ---------------------------------------------------------------------------------------- ankle radius
+def test_ankle_error_uses_its_own_pulley_radius(params, device, rng):
+    """Changing only the ankle's r_m (joint 4) changes the ankle's dtau_e by K e1_a (r_a'^2 - r_a^2)
+    (error_model_ref: dtau_e,a = K (e1_k r_k^2 + e1_a r_a^2), e1_a = q_hat_a - q_a + e1_k) and leaves the
+    knee's (dtau_e,k = K e1_k r_k^2) alone; the encoders' compliance of the ankle uses it too."""
+    r_k = float(params.r_m[KNEE])
+    r_a0 = float(params.r_m[ANKLE])
+    r_a1 = 0.025
+    assert r_a1 != r_a0
+    A = params.torque_map()
+    n = N_ENVS
+    s = random_state(rng, n)
+    K = f32(rng.uniform(3e5, 1e6, size=n))
+    q = f32(s["q"])
+    m_meas = f32(leg_apply(A.T, q) + rng.uniform(-0.05, 0.05, size=(n, D)))
+    q_hat = leg_apply(np.linalg.inv(A).T, m_meas)
+    got_de = {}
+    for r_a in (r_a0, r_a1):
+        r_m = params.r_m.copy()
+        r_m[ANKLE] = r_a
+        p = params.replace(r_m=r_m)
+        # measured encoders: e1 does not depend on the radii
+        chain, use = make_chain(p, device, n=n, control_type="T")
+        chain.set_env_params(K=K)
+        got, _, _ = step(chain, s, device, m_meas=m_meas)
+        want = reference(p, use, s, {"K": K}, m_meas=m_meas)
+        for leg in range(NUM_LEGS):
+            kn, an = leg * M + KNEE, leg * M + ANKLE
+            e1_k = q_hat[:, kn] - q[:, kn]
+            e1_a = q_hat[:, an] - q[:, an] + e1_k
+            de_k = K * e1_k * r_k**2
+            de_a = K * (e1_k * r_k**2 + e1_a * r_a**2)
+            scale = 1e6 * r_a1**2 * float(np.abs(m_meas).max())
+            for name, col, w in (("knee", kn, de_k), ("ankle", an, de_a)):
+                assert_close32(got["dtau_e"][:, col], w, scale=scale, rtol=1e-5, name=f"r_a={r_a} {name} (Warp)")
+                np.testing.assert_allclose(want["dtau_e"][:, col], w, rtol=1e-9, atol=1e-9,
+                                           err_msg=f"r_a={r_a} {name} (NumPy)")
+        got_de[r_a] = got["dtau_e"]
+        # simulated encoders ("stretch"): enc = tau_prev / (K r^2) with each joint's own radius
+        chain, use = make_chain(p, device, n=n, control_type="T", elastic="stretch")
+        chain.set_env_params(K=K)
+        got, _, _ = step(chain, s, device)
+        tp = f32(s["tau_prev"])
+        for leg in range(NUM_LEGS):
+            for col, r in ((leg * M + KNEE, r_k), (leg * M + ANKLE, r_a)):
+                want_enc = tp[:, col] / (K * r**2)
+                assert_close32(got["enc"][:, col], want_enc, rtol=1e-5, name=f"r_a={r_a} enc col {col}")
+        np.testing.assert_allclose(reference(p, use, s, {"K": K})["enc"], got["enc"], rtol=1e-4,
+                                   atol=1e-5 * np.abs(got["enc"]).max())
+    for leg in range(NUM_LEGS):
+        kn, an = leg * M + KNEE, leg * M + ANKLE
+        np.testing.assert_array_equal(got_de[r_a1][:, kn], got_de[r_a0][:, kn])
+        e1_a = q_hat[:, an] - q[:, an] + (q_hat[:, kn] - q[:, kn])
+        delta = K * e1_a * (r_a1**2 - r_a0**2)
+        assert np.median(np.abs(delta)) > 0.1  # N*m: the change is not lost in rounding
+        assert_close32(got_de[r_a1][:, an] - got_de[r_a0][:, an], delta, scale=1e6 * r_a1**2 * np.abs(m_meas).max(),
+                       rtol=1e-5, name="ankle dtau_e change")
 
 
 # ---------------------------------------------------------------------------------------- hand-derived
@@ -113,8 +253,8 @@ def test_p_mode_is_joint_impedance(params, device, rng):
     tendon, no attenuation, command inside the bound)."""
     kp, kd = (150.0, 120.0, 90.0, 200.0, 80.0), (4.0, 3.0, 2.0, 5.0, 1.0)
     default_q = (-0.4, 0.0, 0.0, 0.8, -0.4)
-    chain = make_chain(params, device, n=256, control_type="P", elastic="none", apply_motor_error=False, kp=kp,
-                       kd=kd, default_q=default_q, action_scale=(0.25,) * M)
+    chain, _ = make_chain(params, device, n=256, control_type="P", elastic="none", apply_motor_error=False, kp=kp,
+                          kd=kd, default_q=default_q, action_scale=(0.25,) * M)
     chain.set_env_params(lam=np.zeros((256, D)))
     q = np.tile(default_q, NUM_LEGS) + rng.uniform(-0.05, 0.05, size=(256, D))
     s = {"q": q, "qd": rng.uniform(-0.5, 0.5, size=(256, D)), "actions": rng.uniform(-0.2, 0.2, size=(256, D)),
@@ -136,7 +276,7 @@ def test_p_mode_is_joint_impedance(params, device, rng):
 
 
 def test_t_mode_applies_attenuated_motor_torques(params, device, rng):
-    chain = make_chain(params, device, n=128, control_type="T", action_scale=(1.0,) * M)
+    chain, _ = make_chain(params, device, n=128, control_type="T", action_scale=(1.0,) * M)
     lam = np.full((128, D), 0.08)
     strength = rng.uniform(0.9, 1.1, size=(128, D))
     chain.set_env_params(lam=lam, strength=strength)
@@ -153,7 +293,7 @@ def test_t_mode_applies_attenuated_motor_torques(params, device, rng):
 def test_direct_model_clips_at_joint_peak_and_penalty_is_linear(params, device):
     """Direct model at rest: A = I, no error model, bound = k * motor peak = [150, 100, 50, 180, 100] N*m.
     Left knee commanded 200 N*m: clipped to 180, penalty 200 - 0.95 * 180 = 29 N*m on the left leg."""
-    chain = make_chain(params, device, n=2, control_type="T", model="direct", action_scale=(1.0,) * M)
+    chain, _ = make_chain(params, device, n=2, control_type="T", model="direct", action_scale=(1.0,) * M)
     actions = np.array([[0, 0, 0, 200.0, 0] + [0.0] * M, [-1000.0] * D])
     s = {"q": np.zeros((2, D)), "qd": np.zeros((2, D)), "actions": actions, "tau_prev": np.zeros((2, D))}
     got, pen, joint_f = step(chain, s, device)
@@ -168,7 +308,7 @@ def test_direct_model_clips_at_joint_peak_and_penalty_is_linear(params, device):
 
 
 def test_static_clip_mode_uses_peak_only(params, device, rng):
-    chain = make_chain(params, device, n=64, control_type="T", clip_mode="static")
+    chain, _ = make_chain(params, device, n=64, control_type="T", clip_mode="static")
     s = random_state(rng, 64)
     got, _, _ = step(chain, s, device)
     np.testing.assert_allclose(got["b_j_clip"], np.tile(params.k * params.peak_torque, (64, NUM_LEGS)), rtol=1e-6)
@@ -181,74 +321,156 @@ def test_stretch_mode_error_equals_whole_motor_torque(params, device, rng):
     torque. elastic="residual" at the nominal K sees no stretch (dtau_e = 0)."""
     p = params.replace(coupling_block=np.eye(3))
     s = random_state(rng, 64)
-    stretch = make_chain(p, device, n=64, control_type="T", elastic="stretch")
+    stretch, _ = make_chain(p, device, n=64, control_type="T", elastic="stretch")
     got, _, _ = step(stretch, s, device)
     for leg in range(NUM_LEGS):
         kn = leg * M + KNEE
         np.testing.assert_allclose(3.0 * got["dtau_e"][:, kn], s["tau_prev"][:, kn], rtol=1e-4, atol=1e-3)
-    residual = make_chain(p, device, n=64, control_type="T", elastic="residual")
+    residual, _ = make_chain(p, device, n=64, control_type="T", elastic="residual")
     got, _, _ = step(residual, s, device)
     np.testing.assert_allclose(got["dtau_e"], 0.0, atol=1e-4)
 
 
-def test_compliance_per_elastic_mode(params, device):
-    """c = 1/(K r^2) (stretch) or 1/(K r^2) - 1/(K_nom r^2) (residual) on tendon joints, 0 on hips."""
+def test_encoder_compliance_per_elastic_mode(params, device, rng):
+    """The encoders read theta_m = A^T q + c tau_prev with c = 1/(K r^2) (stretch) or 1/(K r^2) - 1/(K_nom r^2)
+    (residual) on tendon joints, 0 on hips, 0 everywhere with elastic="none" or the direct model. Checked
+    through the enc and m_pos buffers (the kernel derives c from the per-env K) and ActuatorSpec.compliance."""
     K = np.array([6.5e5, 1.3e6, 3.25e5])
     r2 = 0.015**2
     want_tendon = {"none": [0.0, 0.0, 0.0],
                    "stretch": [1 / (6.5e5 * r2), 1 / (1.3e6 * r2), 1 / (3.25e5 * r2)],
                    "residual": [0.0, -1 / (1.3e6 * r2), 1 / (6.5e5 * r2)]}
-    for elastic, want in want_tendon.items():
-        chain = make_chain(params, device, n=3, elastic=elastic)
-        chain.set_env_params(K=K)
-        c = chain.compliance.numpy()
-        for leg in range(NUM_LEGS):
-            for j in (KNEE, KNEE + 1):
-                np.testing.assert_allclose(c[:, leg * M + j], want, rtol=1e-6, atol=1e-12)
-            np.testing.assert_array_equal(c[:, leg * M:leg * M + 3], 0.0)
-        np.testing.assert_allclose(chain.K.numpy(), K, rtol=1e-7)
+    s = {"q": rng.uniform(-1.0, 1.0, size=(3, D)), "qd": np.zeros((3, D)), "actions": np.zeros((3, D)),
+         "tau_prev": rng.uniform(5.0, 50.0, size=(3, D)) * rng.choice([-1.0, 1.0], size=(3, D))}
+    tp = f32(s["tau_prev"])
+    rigid = leg_apply(params.torque_map().T, f32(s["q"]))
+    for model in ("coupled", "direct"):
+        for elastic, want in want_tendon.items():
+            if model == "direct":
+                want = [0.0, 0.0, 0.0]
+                rigid_m = f32(s["q"])  # A = I
+            else:
+                rigid_m = rigid
+            chain, use = make_chain(params, device, n=3, model=model, elastic=elastic)
+            chain.set_env_params(K=K)
+            np.testing.assert_allclose(chain.K.numpy(), K, rtol=1e-7)
+            got, _, _ = step(chain, s, device)
+            c_want = np.zeros((3, D))
+            for leg in range(NUM_LEGS):
+                for j in (KNEE, ANKLE):
+                    c_want[:, leg * M + j] = want
+            tag = f"{model}/{elastic}"
+            cmax = max(float(np.abs(c_want).max()), 1e-9)
+            np.testing.assert_allclose(got["enc"], c_want * tp, rtol=1e-5, atol=1e-6 * cmax * 50.0, err_msg=tag)
+            for leg in range(NUM_LEGS):  # hips: no tendon, no stretch
+                np.testing.assert_array_equal(got["enc"][:, leg * M:leg * M + 3], 0.0, err_msg=tag)
+            assert_close32(got["m_pos"], rigid_m + c_want * tp, rtol=1e-5, name=f"{tag}: m_pos")
+            # the NumPy backend's formula, from a spec built here
+            spec = ActuatorSpec.build(params, use, num_legs=NUM_LEGS)
+            np.testing.assert_allclose(spec.compliance(K), c_want, rtol=1e-12, atol=1e-15, err_msg=tag)
+
+
+# ---------------------------------------------------------------------------------------- action stage
+def test_action_stage_zeroes_nonfinite_and_delays_per_env(params, device):
+    """Non-finite actions become 0 (counted per env); each env's actions come out action_delay control
+    steps late (0 before the history fills)."""
+    n = 3
+    chain = WarpChain(ActuatorSpec.build(params, ChainUse()), n, device, max_action_delay=2)
+    chain.action_delay.assign(np.array([0, 1, 2], dtype=np.int32))
+    seq = [np.full((n, D), float(t + 1)) for t in range(4)]
+    seq[1][0, 2] = np.nan
+    seq[1][2, [0, 5]] = np.inf
+    outs = []
+    for t, a in enumerate(seq):
+        outs.append(chain.action_stage(to_wp(a, device)).numpy().copy())
+        bad = chain.nonfinite_actions.numpy()
+        np.testing.assert_array_equal(bad, [1, 0, 2] if t == 1 else [0, 0, 0])
+    clean = [np.nan_to_num(a, nan=0.0, posinf=0.0, neginf=0.0) for a in seq]
+    for t in range(4):
+        for e, d in enumerate((0, 1, 2)):
+            want = clean[t - d][e] if t >= d else np.zeros(D)
+            np.testing.assert_array_equal(outs[t][e], want, err_msg=f"t={t} env={e}")
 
 
 # ---------------------------------------------------------------------------------------- state
 def test_reset_zeroes_only_masked_rows(params, device):
-    chain = make_chain(params, device, n=6)
+    chain = WarpChain(ActuatorSpec.build(params, ChainUse()), 6, device, max_action_delay=2)
     ones = np.arange(1, 6 * D + 1, dtype=np.float32).reshape(6, D)
     chain.tau_prev.assign(ones)
+    st = np.arange(1, chain.state.size + 1, dtype=np.float32).reshape(chain.state.shape)
+    chain.state.assign(st)
+    hist = np.arange(1, chain.action_hist.size + 1, dtype=np.float32).reshape(chain.action_hist.shape)
+    chain.action_hist.assign(hist)
+    ptr0 = np.array([1, 2, 1, 2, 1, 2], dtype=np.int32)
+    chain.action_ptr.assign(ptr0)
     chain.reset(wp.array([1, 0, 1, 0, 0, 1], dtype=wp.int32, device=device))
     got = chain.tau_prev.numpy()
     np.testing.assert_array_equal(got[[0, 2, 5]], 0.0)
     np.testing.assert_array_equal(got[[1, 3, 4]], ones[[1, 3, 4]])
+    np.testing.assert_array_equal(chain.state.numpy()[[0, 2, 5]], 0.0)
+    np.testing.assert_array_equal(chain.state.numpy()[[1, 3, 4]], st[[1, 3, 4]])
+    np.testing.assert_array_equal(chain.action_hist.numpy()[[0, 2, 5]], 0.0)
+    np.testing.assert_array_equal(chain.action_hist.numpy()[[1, 3, 4]], hist[[1, 3, 4]])
+    np.testing.assert_array_equal(chain.action_ptr.numpy()[[0, 2, 5]], 0)
+    np.testing.assert_array_equal(chain.action_ptr.numpy()[[1, 3, 4]], ptr0[[1, 3, 4]])
     chain.reset(torch.tensor([0, 1, 0, 0, 0, 0], dtype=torch.int32))
     np.testing.assert_array_equal(chain.tau_prev.numpy()[1], 0.0)
     np.testing.assert_array_equal(chain.tau_prev.numpy()[[3, 4]], ones[[3, 4]])
     chain.reset()
     np.testing.assert_array_equal(chain.tau_prev.numpy(), 0.0)
+    np.testing.assert_array_equal(chain.state.numpy(), 0.0)
+    np.testing.assert_array_equal(chain.action_hist.numpy(), 0.0)
     with pytest.raises(ValueError, match="^env_mask: expected dtype int32"):
         chain.reset(wp.zeros(6, dtype=float, device=device))
     with pytest.raises(ValueError, match=r"^env_mask: expected shape \(6,\)"):
         chain.reset(wp.zeros(5, dtype=wp.int32, device=device))
 
 
+def test_reset_clears_the_delayed_actions(params, device):
+    """After a masked reset the env's action history is empty: its delayed actions restart from 0."""
+    n = 2
+    chain = WarpChain(ActuatorSpec.build(params, ChainUse()), n, device, max_action_delay=1)
+    chain.action_delay.assign(np.array([1, 1], dtype=np.int32))
+    chain.action_stage(to_wp(np.full((n, D), 0.7), device))
+    chain.reset(wp.array([1, 0], dtype=wp.int32, device=device))
+    out = chain.action_stage(to_wp(np.full((n, D), 0.3), device)).numpy()
+    np.testing.assert_array_equal(out[0], 0.0)
+    np.testing.assert_allclose(out[1], 0.7, rtol=1e-7)
+
+
 # ---------------------------------------------------------------------------------------- validation
 @pytest.mark.parametrize("field, value, message", [
     ("model", "ideal", "^actuator.model: expected one of"),
-    ("control_type", "V", "^control.control_type: expected 'P' or 'T'"),
+    ("control_type", "V", r"^control.control_type: expected one of \('P', 'T'\)"),
     ("clip_mode", "peak", "^actuator.clip_mode: expected one of"),
     ("elastic", "spring", "^actuator.elastic: expected one of"),
 ])
-def test_invalid_chain_config(field, value, message):
+def test_invalid_chain_use(field, value, message):
     with pytest.raises(ValueError, match=message):
-        ChainConfig(**{field: value})
+        ChainUse(**{field: value})
 
 
 def test_invalid_chain_arguments(params, device):
     with pytest.raises(ValueError, match="^kp: expected 5 entries"):
         make_chain(params, device, n=2, kp=(100.0,) * 4)
-    chain = make_chain(params, device, n=2)
+    with pytest.raises(ValueError, match="^default_q: expected 5 .* or 10 .* entries, got 3"):
+        make_chain(params, device, n=2, default_q=(0.0,) * 3)
+    spec = ActuatorSpec.build(params, ChainUse())
+    with pytest.raises(ValueError, match="^num_envs: expected >= 1"):
+        WarpChain(spec, 0, device)
+    with pytest.raises(ValueError, match="^dt: expected a chain step > 0 s"):
+        WarpChain(spec, 2, device, dt=0.0)
+    chain, _ = make_chain(params, device, n=2)
     with pytest.raises(ValueError, match=r"^K: tendon stiffness must be > 0"):
         chain.set_env_params(K=np.array([6.5e5, -1.0]))
     with pytest.raises(ValueError, match=r"^lam: expected finite values of shape \(2, 10\)"):
         chain.set_env_params(lam=np.zeros((2, 5)))
+    with pytest.raises(ValueError, match=r"^lam: motor attenuation must be in \[0, 1\)"):
+        chain.set_env_params(lam=np.ones((2, D)))
+    with pytest.raises(ValueError, match=r"^eps: must be > 0"):
+        chain.set_env_params(eps=np.array([0.05, 0.0]))
+    with pytest.raises(ValueError, match=r"^strength: expected finite values"):
+        chain.set_env_params(strength=np.full((2, D), np.nan))
     z = wp.zeros((2, D), dtype=float, device=device)
     with pytest.raises(ValueError, match=r"^qd: expected shape \(2, 10\), got \(2, 9\)"):
         chain.step(z, wp.zeros((2, 9), dtype=float, device=device), z, z)
@@ -261,7 +483,7 @@ def test_invalid_chain_arguments(params, device):
 def test_torch_views_zero_copy(params, device, rng):
     """torch float32 inputs (including a strided view, as the simulator's state is) work; joint_f is
     written through the shared memory."""
-    chain = make_chain(params, device, n=32, control_type="P")
+    chain, use = make_chain(params, device, n=32, control_type="P")
     s = random_state(rng, 32)
     s["tau_prev"][:] = 0.0
     full = torch.zeros((32, D + 6), dtype=torch.float32)
@@ -269,5 +491,6 @@ def test_torch_views_zero_copy(params, device, rng):
     joint_f = torch.zeros((32, D), dtype=torch.float32)
     t = lambda x: torch.from_numpy(x.astype(np.float32))
     chain.step(full[:, 6:], t(s["qd"]), t(s["actions"]), joint_f)
-    want = reference(chain, s)
+    want = reference(params, use, s)
+    assert np.abs(want["tau_j"]).max() > 1.0
     assert_close32(joint_f.numpy(), want["tau_j"], rtol=1e-4, name="tau_j via torch")

@@ -1,5 +1,6 @@
 """Command-line arguments of train.py / play.py: one-line errors naming the flag (argparse exits with
-status 2), the device default and the CPU default env count. Nothing is built or trained here."""
+status 2), the device default and the CPU default env count, ``--actuators`` (a missing file or an
+unknown effect fails before any run folder exists). Nothing is built or trained here."""
 
 from __future__ import annotations
 
@@ -91,6 +92,14 @@ def test_train_script_rejects_bad_args(capsys):
     assert exc.value.code == 2 and "--num_envs" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("value", ["0", "-5"])
+def test_train_script_rejects_non_positive_time_budget(capsys, tmp_path, value):
+    with pytest.raises(SystemExit) as exc:
+        train_script.main(["--max_time_s", value, "--device", "cpu", "--log_root", str(tmp_path)])
+    assert exc.value.code == 2 and "--max_time_s must be > 0" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_play_script_rejects_non_positive_seconds(capsys):
     with pytest.raises(SystemExit) as exc:
         play_script.main(["--seconds", "0", "--device", "cpu"])
@@ -113,16 +122,73 @@ def test_set_parses_literals_and_strings():
 
 
 def test_set_reaches_the_resolved_configs():
-    ap, args = parse(["--device", "cpu", "--set", "env.sim.use_cuda_graph=False", "--set", "train.seed=7"])
+    ap, args = parse(["--device", "cpu", "--set", "env.sim.use_cuda_graph=False", "--set", "train.seed=7",
+                      "--set", "env.sim.physics_dt=0.004"])
     args = cli.check_args(ap, args)
-    assert args.env_overrides == {"sim.use_cuda_graph": False} and args.train_overrides == {"seed": 7}
+    assert args.env_overrides == {"sim.use_cuda_graph": False, "sim.physics_dt": 0.004}
+    assert args.train_overrides == {"seed": 7}
 
 
-@pytest.mark.parametrize("item, needle", [("sim.dt=0.1", "env.<key>"), ("env.sim.dt", "env.<key>"),
-                                          ("model.sim.dt=1", "env.<key>"), ("env.sim.no_such_key=1", "no_such_key"),
+@pytest.mark.parametrize("item, needle", [("sim.physics_dt=0.1", "env.<key>"), ("env.sim.physics_dt", "env.<key>"),
+                                          ("model.sim.physics_dt=1", "env.<key>"),
+                                          ("env.sim.no_such_key=1", "no_such_key"),
+                                          ("env.sim.dt=0.004", "'sim.dt'"),  # renamed sim.physics_dt
                                           ("env.nosection.x=1", "nosection"),
                                           ("train.runner.bogus=1", "bogus")])
 def test_set_bad_items_are_one_line_errors(capsys, item, needle):
     err = expect_exit(capsys, ["--device", "cpu", "--set", item], "--set", needle)
     errors = [ln for ln in err.splitlines() if "error:" in ln]
     assert len(errors) == 1 and "--set" in errors[0] and needle in errors[0]  # one line names the problem
+
+
+# ---------------------------------------------------------------------------------------- --actuators
+PLANT_FILE = "plant_hidden_effects.toml"  # resources/robots/tendon_biped/, found through the robot folder
+
+
+def test_actuators_sets_the_actuator_file():
+    ap, args = parse(["--device", "cpu", "--actuators", PLANT_FILE, "--set", "env.sim.use_cuda_graph=False"])
+    args = cli.check_args(ap, args)
+    assert args.env_overrides == {"sim.use_cuda_graph": False, "actuator.file": PLANT_FILE}
+    ap, args = parse(["--device", "cpu"])
+    assert "actuator.file" not in cli.check_args(ap, args).env_overrides  # default: the robot's actuators.toml
+
+
+def test_actuators_is_a_play_flag_too():
+    ap, args = parse(["--device", "cpu", "--actuators", PLANT_FILE, "--seconds", "2"], play=True)
+    args = cli.check_args(ap, args)
+    assert args.env_overrides["actuator.file"] == PLANT_FILE and args.seconds == 2.0
+
+
+def _unknown_effect_file(tmp_path):
+    from legged_tendon import ROBOTS_DIR
+
+    path = tmp_path / "unknown_effect.toml"
+    path.write_text(f"""schema_version = 1
+base = "{(ROBOTS_DIR / "tendon_biped" / "actuators.toml").as_posix()}"
+
+[[effects]]
+name = "warp_drive"
+joint = "*"
+x = {{ value = 1.0, unit = "1", source = "test: no such effect" }}
+""")
+    return path
+
+
+@pytest.mark.parametrize("script", [train_script, play_script], ids=["train", "play"])
+@pytest.mark.parametrize("case", ["missing", "unknown_effect"])
+def test_bad_actuator_file_is_a_one_line_error_before_any_run_folder(capsys, tmp_path, monkeypatch, script, case):
+    monkeypatch.chdir(tmp_path)  # a relative name is looked up here first
+    if case == "missing":
+        name, needles = "no_such_actuators.toml", ("no_such_actuators.toml",)
+    else:
+        name, needles = str(_unknown_effect_file(tmp_path)), ("unknown_effect.toml", "warp_drive")
+    logs = tmp_path / "logs"
+    with pytest.raises(SystemExit) as exc:
+        script.main(["--device", "cpu", "--num_envs", "2", "--max_iterations", "1", "--actuators", name,
+                     "--log_root", str(logs)])
+    assert exc.value.code == 2
+    errors = [ln for ln in capsys.readouterr().err.splitlines() if "error:" in ln]
+    assert len(errors) == 1, errors
+    for n in needles:
+        assert n in errors[0], (n, errors[0])
+    assert not logs.exists()  # nothing was created

@@ -3,8 +3,9 @@ keys (in subclasses, overrides, reward/observation/noise term names), the baseli
 diffs of biped_jump, and the PPO settings of the paper (Zhu et al. 2025, Sec. 2.4.3) in the
 rsl-rl-lib 5.x runner layout.
 
-Only failing env constructions happen here (term names are checked before Newton is built), so the
-module builds no simulation."""
+Reward term names are checked before Newton is built; observation term names (groups,
+``observations.scales``, ``observations.noise``) are checked once the env's buffers exist (a term's
+width is measured by calling it), so those failing constructions build a small CPU world first."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ import pytest
 
 from legged_tendon.envs.base.config import Cfg, ConfigError, resolve
 from legged_tendon.envs.base.legged_robot_config import LeggedRobotCfg, runner_dict
-from legged_tendon.envs.biped_jump.config import BipedJumpCfg
+from legged_tendon.envs.biped_jump.config import BipedJumpCfg, BipedJumpCfgPPO
 from legged_tendon.envs.registry import get_task, make_train_cfg, task_names
 
 TASKS = ("biped_jump", "biped_jump_static", "biped_jump_direct")
@@ -49,7 +50,8 @@ def test_every_task_resolves(name):
     cfg = resolve(task.env_cfg)
     assert isinstance(cfg, Cfg)
     assert cfg.env.num_envs == 4096
-    assert cfg.sim.dt == 0.005 and cfg.control.decimation == 4
+    assert cfg.sim.physics_dt == 0.005 and cfg.control.decimation == 4
+    assert "dt" not in cfg.sim  # renamed: one name per time step
     assert cfg.jump.period == 0.9  # the task's extra section survives resolution
     train = make_train_cfg(name)
     assert train.runner.experiment_name == name
@@ -107,13 +109,25 @@ def test_unknown_key_in_subclass_is_named():
 
 
 def test_unknown_nested_key_in_subclass_is_named():
-    class Typo(BipedJumpCfg):
-        class normalization(BipedJumpCfg.normalization):
-            class obs_scales(BipedJumpCfg.normalization.obs_scales):
-                lin_vell = 1.0
+    """A typo in a nested (closed) section is named with its full path. The env config's nested sections
+    are all open (term names, checked at construction), so this uses the PPO config's distribution_cfg."""
+    class Typo(BipedJumpCfgPPO):
+        class actor(BipedJumpCfgPPO.actor):
+            class distribution_cfg(BipedJumpCfgPPO.actor.distribution_cfg):
+                init_stdd = 1.0
 
-    with pytest.raises(ConfigError, match=r"'normalization\.obs_scales\.lin_vell'"):
+    with pytest.raises(ConfigError, match=r"'actor\.distribution_cfg\.init_stdd'"):
         resolve(Typo)
+
+
+def test_removed_sections_are_unknown_in_subclasses():
+    """The old ``normalization`` / ``noise`` sections are gone: a subclass still setting them fails."""
+    class OldNorm(BipedJumpCfg):
+        class normalization:
+            clip_observations = 100.0
+
+    with pytest.raises(ConfigError, match="'normalization'"):
+        resolve(OldNorm)
 
 
 def test_new_top_level_section_needs_extra_sections():
@@ -144,7 +158,9 @@ def test_open_sections_accept_new_names():
 
 @pytest.mark.parametrize("key, named", [("env.num_env", "'env.num_env'"), ("envs.num_envs", "'envs'"),
                                         ("rewards.base_height_targ", "'rewards.base_height_targ'"),
-                                        ("seed_", "'seed_'")])
+                                        ("seed_", "'seed_'"), ("sim.dt", "'sim.dt'"),
+                                        ("normalization.clip_observations", "'normalization'"),
+                                        ("noise.noise_scales.dof_pos", "'noise'"), ("plant.enabled", "'plant'")])
 def test_unknown_override_key_raises(key, named):
     with pytest.raises(ConfigError, match=named.replace(".", r"\.")):
         resolve(BipedJumpCfg, {key: 1})
@@ -157,7 +173,7 @@ def test_override_into_leaf_as_section_raises():
 
 # ---------------------------------------------------------------------------------------- term names
 def construct(overrides: dict[str, Any]):
-    """Construct the biped_jump env (expected to fail in the term check, before Newton is built)."""
+    """Construct a 2-env biped_jump on the CPU (expected to fail in a term check)."""
     task = get_task("biped_jump")
     return task.env_class(resolve(task.env_cfg, {"env.num_envs": 2, **overrides}), device="cpu")
 
@@ -179,9 +195,18 @@ def test_unknown_observation_term_fails(group):
         construct({f"observations.{group}": terms})
 
 
-def test_unknown_noise_scale_fails():
-    with pytest.raises(ConfigError, match=r"noise\.noise_scales.*'dof_position'"):
-        construct({"noise.noise_scales.dof_position": 0.01})
+def test_observation_scales_and_noise_are_open_at_resolution():
+    """Term names in observations.scales / observations.noise are not checked by resolve (open
+    sections): the env checks them against its _obs_<name> methods at construction (below)."""
+    cfg = resolve(BipedJumpCfg, {"observations.scales.dof_pos": 2.0, "observations.noise.base_heigth": 0.1})
+    assert cfg.observations.scales.dof_pos == 2.0 and cfg.observations.noise.base_heigth == 0.1
+    assert cfg.observations.scales.base_ang_vel == 0.25 and cfg.observations.noise.dof_vel == 1.5
+
+
+@pytest.mark.parametrize("section, term", [("scales", "base_heigth"), ("noise", "dof_position")])
+def test_unknown_term_in_scales_or_noise_fails_at_construction(section, term):
+    with pytest.raises(ConfigError, match=rf"observations\.{section}.*'{term}'"):
+        construct({f"observations.{section}.{term}": 0.01})
 
 
 # ---------------------------------------------------------------------------------------- baselines

@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 import warp as wp
 
+from legged_tendon.actuator.spec import ActuatorSpec, ChainUse
+from legged_tendon.actuator.warp_chain import WarpChain
 from legged_tendon.assets.mjcf_writer import standing_height
 from legged_tendon.assets.robot_params import JOINT_NAMES, LEG_NAMES, load_robot_params, robot_dir
-from legged_tendon.kernels import ActuatorChain, ChainConfig
 
 pytestmark = pytest.mark.slow
 
@@ -29,11 +30,11 @@ def make_worlds(robot, device):
 
     default_q = np.array([robot.default_angle(leg, j) for leg in LEG_NAMES for j in JOINT_NAMES])
     worlds = RobotWorlds(robot_dir() / f"{robot.name}.xml", N_ENVS, default_q, standing_height(robot) + 0.002,
-                         SimSettings(dt=DT, substeps=SUBSTEPS), device=device)
+                         SimSettings(control_dt=DT, substeps=SUBSTEPS), device=device)
     return worlds, default_q
 
 
-def run(worlds, chain: ActuatorChain, seconds: float, device: str) -> tuple[np.ndarray, np.ndarray]:
+def run(worlds, chain: WarpChain, seconds: float, device: str) -> tuple[np.ndarray, np.ndarray]:
     """Step with the chain before every substep; returns (base height per step (steps, N), last foot force)."""
     actions = wp.zeros((N_ENVS, worlds.dofs), dtype=float, device=device)
     heights = []
@@ -50,8 +51,8 @@ def run(worlds, chain: ActuatorChain, seconds: float, device: str) -> tuple[np.n
 @pytest.fixture(scope="module")
 def stand_result(robot, params, device):
     worlds, default_q = make_worlds(robot, device)
-    chain = ActuatorChain(params, ChainConfig(control_type="P", default_q=tuple(default_q[:5]), kp=(500.0,) * 5,
-                                              kd=(10.0,) * 5), N_ENVS, 2, device)
+    use = ChainUse(control_type="P", default_q=tuple(default_q[:5]), kp=(500.0,) * 5, kd=(10.0,) * 5)
+    chain = WarpChain(ActuatorSpec.build(params, use), N_ENVS, device, dt=DT / SUBSTEPS)
     h0 = worlds.joint_q.numpy()[:, 2].copy()
     heights, feet = run(worlds, chain, SIM_TIME, device)
     return worlds, h0, heights, feet, chain
@@ -81,7 +82,7 @@ def test_stands_under_chain_pd_hold(stand_result):
 def test_falls_without_actuator_torque(robot, params, device):
     """Zero-torque chain (T mode, zero actions): the crouched robot must collapse within 1 s."""
     worlds, _ = make_worlds(robot, device)
-    chain = ActuatorChain(params, ChainConfig(control_type="T"), N_ENVS, 2, device)
+    chain = WarpChain(ActuatorSpec.build(params, ChainUse(control_type="T")), N_ENVS, device, dt=DT / SUBSTEPS)
     h0 = worlds.joint_q.numpy()[:, 2].copy()
     heights, _ = run(worlds, chain, 1.0, device)
     np.testing.assert_array_equal(chain.buffers["tau_j"].numpy(), 0.0)

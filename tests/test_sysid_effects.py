@@ -1,16 +1,19 @@
 """Effect library: null value = identity (exactly), each effect's equation, candidate vectorisation,
-and the workbench chain at null = the kernels' NumPy reference chain (chain_ref)."""
+the workbench chain at null = the simulator chain's NumPy backend (``numpy_chain.chain_step``), the
+motor strength and initial torque of ``ChainInputs``, and the effects' signature tests."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from legged_tendon.kernels import transmission_ref as tr
-from legged_tendon.sysid.bound import controller_bound
-from legged_tendon.sysid.chain import ChainInputs, run_chain
 from legged_tendon.actuator.effects import EffectInstance, effect_names, get_effect
 from legged_tendon.actuator.effects.base import SIGN_VELOCITY
+from legged_tendon.actuator.numpy_chain import ChainInputs, chain_step, controller_bound, run_chain, workbench_spec
+from legged_tendon.actuator.spec import ActuatorSpec, ChainUse
+from legged_tendon.kernels import transmission_ref as tr
+from legged_tendon.sysid.evidence import ResidualView
+from legged_tendon.sysid.signatures import signature
 
 T = 300
 DT = 0.002
@@ -18,7 +21,8 @@ NAMES = [f"{leg}_{j}" for leg in ("left", "right") for j in ("hip_pitch", "hip_r
                                                               "ankle_pitch")]
 
 
-def make_inputs(params, rng, elastic="stretch") -> ChainInputs:
+def make_signals(params, rng):
+    """(tau_cmd, q, qd, m_pos) of a random excitation, (T, D) each."""
     t = np.arange(T) * DT
     D = 10
     peak = np.tile(params.peak_torque, 2)
@@ -27,8 +31,14 @@ def make_inputs(params, rng, elastic="stretch") -> ChainInputs:
     tau_cmd = peak * (0.7 * np.sin(2 * np.pi * 3.1 * t[:, None] + rng.uniform(0, 6, D))
                       + 0.3 * rng.uniform(-1, 1, (T, D)))
     m_pos = tr.joint_to_motor_pos(q, params.torque_map(), 2)
-    b = controller_bound(params, q, qd, m_pos, np.zeros((T, D)))["tau_m_bound"]
-    return ChainInputs.build(params, tau_cmd=tau_cmd, bound=b, q=q, qd=qd, dt=DT, joint_names=NAMES, elastic=elastic)
+    return tau_cmd, q, qd, m_pos
+
+
+def make_inputs(params, rng, elastic="stretch", **kw) -> ChainInputs:
+    tau_cmd, q, qd, m_pos = make_signals(params, rng)
+    spec = workbench_spec(params, NAMES, elastic)
+    b = controller_bound(spec, q, qd, m_pos, np.zeros_like(q))["tau_m_bound"]
+    return ChainInputs.build(spec, tau_cmd=tau_cmd, bound=b, q=q, qd=qd, dt=DT, **kw)
 
 
 def applicable_joints(inp, eff):
@@ -94,26 +104,85 @@ def test_nominal_chain_equations(params, rng):
     np.testing.assert_allclose(sig.enc[0], enc, rtol=1e-13, atol=1e-15)
 
 
-def test_nominal_chain_matches_chain_ref(params, rng):
-    """Each sample as one env of the simulator's chain (T mode, measured encoders): same bound, torques."""
-    wp = pytest.importorskip("warp")
-    wp.config.log_level = wp.LOG_WARNING
-    wp.init()
-    from legged_tendon.kernels.chain import ActuatorChain, ChainConfig
-    from legged_tendon.kernels.chain_ref import actuator_chain_ref
-
+def test_nominal_chain_matches_chain_step(params, rng):
+    """Each sample as one env of the simulator's chain (NumPy backend of a spec built here: T mode, action
+    scale 1, measured encoders): same bound, same torques, with a per-column motor strength too."""
     inp = make_inputs(params, rng)
-    chain = ActuatorChain(params, ChainConfig(control_type="T", action_scale=(1.0,) * 5, elastic="none"), num_envs=T,
-                          device="cpu")
+    use = ChainUse(model="coupled", control_type="T", clip_mode=None, elastic="none", apply_motor_error=True,
+                   action_scale=(1.0,) * 5)
+    spec = ActuatorSpec.build(params, use, num_legs=2, joint_names=NAMES, effects=())
+    assert spec.effects == () and spec.apply_err and spec.clip_mode == params.bound_mode
     m_meas = tr.joint_to_motor_pos(inp.q, params.torque_map(), 2) + 0.01 * rng.standard_normal((T, 10))
     tau_prev = 0.5 * inp.tau_cmd[::-1]
-    ref = actuator_chain_ref(chain, inp.q, inp.qd, inp.tau_cmd, tau_prev, m_meas=m_meas)
-    b = controller_bound(params, inp.q, inp.qd, m_meas, tau_prev)
-    mine, _ = run_chain(inp.with_signals(bound=b["tau_m_bound"]), [])
-    np.testing.assert_allclose(b["tau_m_bound"], ref["tau_m_bound"], rtol=1e-6)
-    np.testing.assert_allclose(b["tau_j_safe"], ref["tau_j_safe"], rtol=1e-6)
-    np.testing.assert_allclose(mine.tau_m[0], ref["tau_m"], rtol=1e-6, atol=1e-9)
-    np.testing.assert_allclose(mine.tau_j_meas[0], ref["tau_j"], rtol=1e-6, atol=1e-9)
+    strength = rng.uniform(0.6, 1.2, 10)
+    for s in (None, strength):
+        ref = chain_step(spec, inp.q, inp.qd, inp.tau_cmd, tau_prev, m_meas=m_meas,
+                         strength=None if s is None else np.tile(s, (T, 1)))
+        b = controller_bound(spec, inp.q, inp.qd, m_meas, tau_prev)
+        mine, _ = run_chain(inp.with_signals(bound=b["tau_m_bound"], strength=np.ones(10) if s is None else s), [])
+        np.testing.assert_allclose(b["tau_m_bound"], ref["tau_m_bound"], rtol=1e-12)
+        np.testing.assert_allclose(b["tau_j_safe"], ref["tau_j_safe"], rtol=1e-12)
+        np.testing.assert_allclose(b["dtau"], ref["dtau"], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(mine.tau_m[0], ref["tau_m"], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(mine.tau_j_meas[0], ref["tau_j"], rtol=1e-12, atol=1e-12)
+        # the bound is active on part of the samples: the comparison covers the clip
+        assert np.any(np.abs(inp.tau_cmd) > ref["tau_m_bound"]) and np.any(np.abs(inp.tau_cmd) < ref["tau_m_bound"])
+
+
+def test_inputs_from_parameter_file_equal_workbench_spec(params, rng):
+    """``ChainInputs.build(params, ...)`` (a parameter file) is the workbench spec's coupled chain."""
+    tau_cmd, q, qd, m_pos = make_signals(params, rng)
+    for elastic in ("none", "stretch"):
+        spec = workbench_spec(params, NAMES, elastic)
+        b = controller_bound(spec, q, qd, m_pos, np.zeros_like(q))["tau_m_bound"]
+        kw = dict(tau_cmd=tau_cmd, bound=b, q=q, qd=qd, dt=DT)
+        a, _ = run_chain(ChainInputs.build(spec, **kw), [])
+        p, _ = run_chain(ChainInputs.build(params, joint_names=NAMES, elastic=elastic, **kw), [])
+        for ch, v in a.outputs().items():
+            np.testing.assert_array_equal(p.outputs()[ch], v, err_msg=f"{elastic} {ch}")
+    # a parameter file without elastic is the rigid encoder convention
+    inp = ChainInputs.build(params, tau_cmd=tau_cmd, bound=b, q=q, qd=qd, dt=DT)
+    assert inp.elastic == "none" and not np.any(inp.compliance)
+    assert inp.joint_names == tuple(NAMES)
+
+
+def test_strength_scales_torques_and_tau_prev0_sets_first_stretch(params, rng):
+    """tau_m = s (1 - lambda) clip(u, +-bound), tau_j = A tau_m for a motor strength s != 1; the encoder
+    stretch of sample 0 is c * tau_prev0 (c = 1/(K r^2) on tendon motors), of sample t > 0 c * tau_m[t-1]."""
+    nominal_inp = make_inputs(params, rng)
+    nominal, _ = run_chain(nominal_inp, [])
+    lam = np.tile(params.lam, 2)
+    u = np.clip(nominal_inp.tau_cmd, -nominal_inp.bound, nominal_inp.bound)
+    r2 = np.tile(params.r_m, 2) ** 2
+    comp = np.where(np.tile(params.tendon_stage > 0, 2), 1.0 / (params.K * np.where(r2 > 0, r2, 1.0)), 0.0)
+    assert np.count_nonzero(comp) == 4
+    s_col = np.linspace(0.6, 1.3, 10)
+    tau_prev0 = np.linspace(-40.0, 50.0, 10)
+    for s in (0.8, s_col):
+        n = nominal_inp
+        built = ChainInputs.build(workbench_spec(params, NAMES, "stretch"), tau_cmd=n.tau_cmd, bound=n.bound, q=n.q,
+                                  qd=n.qd, dt=DT, strength=s, tau_prev0=tau_prev0)
+        np.testing.assert_array_equal(built.strength, np.broadcast_to(s, (10,)))
+        np.testing.assert_array_equal(built.tau_prev0, tau_prev0)
+        sig, _ = run_chain(built, [])
+        tau_m = np.asarray(s) * (1.0 - lam) * u
+        np.testing.assert_allclose(sig.tau_m[0], tau_m, rtol=1e-14, atol=0)
+        np.testing.assert_allclose(sig.tau_m[0], np.asarray(s) * nominal.tau_m[0], rtol=1e-14, atol=0)
+        tau_j = tr.motor_to_joint_torque(tau_m, params.torque_map(), 2)
+        np.testing.assert_allclose(sig.tau_j_meas[0], tau_j, rtol=1e-13, atol=1e-12)
+        np.testing.assert_allclose(sig.tau_j[0], tau_j, rtol=1e-13, atol=1e-12)
+        # first sample: the stretch of tau_prev0, not of the first applied torque
+        np.testing.assert_allclose(sig.enc[0, 0], comp * tau_prev0, rtol=1e-14, atol=0)
+        np.testing.assert_allclose(sig.enc[0, 1:], comp * tau_m[:-1], rtol=1e-14, atol=0)
+        assert not np.allclose(sig.enc[0, 0], comp * tau_m[0])
+    # the same first-sample stretch as one step of the simulator's chain from tau_prev0 (its own encoders)
+    spec = ActuatorSpec.build(params, ChainUse(control_type="T", elastic="stretch", action_scale=(1.0,) * 5),
+                              joint_names=NAMES, effects=())
+    one = chain_step(spec, nominal_inp.q[:1], nominal_inp.qd[:1], nominal_inp.tau_cmd[:1], tau_prev0[None])
+    np.testing.assert_allclose(sig.enc[0, 0], one["enc"][0], rtol=1e-12, atol=1e-15)
+    # default strength 1 and no tau_prev0: the nominal chain
+    np.testing.assert_array_equal(nominal_inp.strength, np.ones(10))
+    assert nominal_inp.tau_prev0 is None
 
 
 def _one(inp, name, j, theta):
@@ -242,3 +311,30 @@ def test_applicability(params, rng):
         assert set(applicable_joints(inp, get_effect(name))) == tendon
     assert set(applicable_joints(inp, get_effect("coupling_error"))) == {0, 3, 4, 5, 8, 9}
     assert len(applicable_joints(inp, get_effect("coulomb_viscous"))) == 10
+
+
+
+def _view(inp, measured, nominal, channels):
+    res = {ch: measured.outputs()[ch][0] - nominal.outputs()[ch][0] for ch in channels}
+    return ResidualView(inp, nominal, res, {ch: np.ones(inp.D) for ch in channels}, np.ones(inp.T, dtype=bool))
+
+
+def test_signatures(params, rng):
+    """The signature tests (``sysid.signatures.signature(name, view, joint)``) on residuals of one added effect."""
+    inp = make_inputs(params, rng)
+    nominal, _ = run_chain(inp, [])
+    j = 3
+    # Coulomb + viscous friction: corr(r, sign(qd)) of r = -F_c sgn(qd) - b qd
+    view = _view(inp, _one(inp, "coulomb_viscous", j, [2.0, 0.5]), nominal, ("tau_j",))
+    ev = signature("coulomb_viscous", view, j)
+    qd = inp.qd[:, j]
+    want = np.corrcoef(-2.0 * np.tanh(qd / SIGN_VELOCITY) - 0.5 * qd, np.sign(qd))[0, 1]
+    assert ev.statistic == "corr(r, sign(qd))" and ev.value == pytest.approx(want, abs=1e-9) and want < -0.5
+    assert NAMES[j] in ev.text and ev.plot["kind"] == "binned"
+    # tendon stiffness s = 2: the encoder residual is (1/s - 1) x the nominal compliance times tau_m[t-1]
+    view = _view(inp, _one(inp, "tendon_stiffness", j, [2.0]), nominal, ("enc_err",))
+    ev = signature("tendon_stiffness", view, j)
+    assert ev.value == pytest.approx(1.0 / 2.0 - 1.0, rel=1e-6)
+    # a channel the view lacks, an effect without a signature: None
+    assert signature("coulomb_viscous", _view(inp, nominal, nominal, ("enc_err",)), j) is None
+    assert signature("no_such_effect", view, j) is None

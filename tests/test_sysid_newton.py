@@ -1,4 +1,4 @@
-"""Whole-robot compare in Newton by k-step multiple shooting (``sysid.newton_backend``), on the CPU.
+"""Whole-robot compare in Newton by k-step multiple shooting (``sysid.newton.backend``), on the CPU.
 
 The log is made by the simulator itself: 3 s (150 samples at 50 Hz) of the biped_jump env under a
 scripted crouch, recorded by ``rl.rollout.record`` with every motor at strength 0.9 (the "true"
@@ -15,7 +15,11 @@ import numpy as np
 import pytest
 import warp as wp
 
-from legged_tendon.measurements import Log, LogError
+from legged_tendon.actuator.effects import EffectInstance, get_effect
+from legged_tendon.actuator.numpy_chain import chain_step
+from legged_tendon.actuator.spec import ActuatorSpec, ChainUse
+from legged_tendon.envs.base.setup import RobotSetup
+from legged_tendon.measurements import BIPED_JOINT_NAMES, Log, LogError
 from legged_tendon.sysid.compare import compare, compare_prediction
 from legged_tendon.sysid.newton.backend import (
     NewtonBackend,
@@ -23,17 +27,21 @@ from legged_tendon.sysid.newton.backend import (
     compare_whole_robot,
     evaluate_candidates,
     quat_to_rpy,
+    replay_spec,
+    task_setup,
 )
-from legged_tendon.sysid.newton.candidates import candidate_grid, normalise_candidate
+from legged_tendon.sysid.newton.candidates import candidate_grid, candidate_spec, normalise_candidate
 from legged_tendon.sysid.phases import PHASES
 
 pytestmark = pytest.mark.slow
 
 SECONDS, RATE, TRUE_STRENGTH = 3.0, 50.0, 0.9
 K = 10
-# strength grid with the truth inside (index 2), then two wrong models at the true strength
+# strength grid with the truth inside (index 2), then two wrong models at the true strength: lambda 0.3,
+# and 2 N*m Coulomb friction on every joint (the coulomb_viscous effect on each of them)
+COULOMB_EVERYWHERE = {f"coulomb_viscous@{j}": {"F_c": 2.0} for j in BIPED_JOINT_NAMES}
 CANDS = candidate_grid(strength=[0.7, 0.8, 0.9, 1.0]) + [{"strength": 0.9, "lam": 0.3},
-                                                         {"strength": 0.9, "coulomb": 2.0}]
+                                                         {"strength": 0.9, **COULOMB_EVERYWHERE}]
 TRUE = 2
 
 
@@ -141,7 +149,8 @@ def test_torque_mode_log_replays_tau_cmd(device):
     o.update({"env.episode_length_s": 10.0, "control.control_type": "T", "asset.terminate_base_height": 0.0,
               "asset.terminate_tilt": 100.0})
     env, cfg = make_env("biped_jump", o, device=device, seed=0)
-    env.chain_strength.fill_(TRUE_STRENGTH)
+    env.chain.strength.fill_(TRUE_STRENGTH)
+    assert np.all(wp.to_torch(env.chain.strength).cpu().numpy() == np.float32(TRUE_STRENGTH))
     amp = 10.0 / float(cfg.control.torque_scale)
     ro = record(env, lambda _obs: torch.full((1, 10), amp * float(np.sin(3 * np.pi * float(env.episode_length_buf[0])
                                                                           * env.dt))), 100)
@@ -168,25 +177,86 @@ def test_candidate_grid_and_defaults(params):
     grid = candidate_grid({"K": 5e5}, strength=[0.8, 0.9], lam=[0.05, 0.1, 0.2])
     assert len(grid) == 6 and grid[0] == {"K": 5e5, "strength": 0.8, "lam": 0.05}
     assert grid[1] == {"K": 5e5, "strength": 0.8, "lam": 0.1}
-    full = normalise_candidate({"lam": 0.3}, params, 10)
+    with pytest.raises(ValueError, match="unknown parameter"):
+        candidate_grid(coulomb=[1.0, 2.0])
+    setup = task_setup("biped_jump")
+    assert isinstance(setup, RobotSetup) and setup.joint_names == BIPED_JOINT_NAMES
+    assert setup.actuator_params.K == params.K and setup.spec.effects == ()
+    spec = replay_spec(setup, "P")
+    # the replay takes joint targets in rad: action scale 1 around a zero pose, the task's gains
+    assert spec.use.control_type == "P" and np.all(spec.action_scale == 1.0) and np.all(spec.q_default == 0.0)
+    np.testing.assert_array_equal(spec.kp, setup.spec.kp)
+    full = normalise_candidate({"lam": 0.3}, spec)
     # a scalar lambda goes to the tendon joints (knee, ankle of both legs); direct hips keep theirs (0)
     np.testing.assert_array_equal(full["lam"], [0, 0, 0, 0.3, 0.3, 0, 0, 0, 0.3, 0.3])
     np.testing.assert_array_equal(full["strength"], np.ones(10))
     assert full["K"] == 6.5e5 and full["eps"] == 0.05
 
 
-def test_friction_kernel_matches_reference(device, rng):
-    from legged_tendon.sysid.newton.shooting import joint_friction_kernel
+def test_effect_candidates():
+    """``<effect>@<joint>`` candidates: every world simulates the union of the named effects (at their null
+    unless the candidate sets them); a parameter the candidate does not name keeps the null."""
+    spec = replay_spec(task_setup("biped_jump"), "P")
+    cands = [{"strength": 0.9}, {"coulomb_viscous@left_knee_pitch": {"F_c": 2.0, "b": 0.3}},
+             {"coulomb_viscous@right_hip_roll": {"b": 0.5}, "coulomb_viscous@left_knee_pitch": {"F_c": 1.0}}]
+    full_spec = candidate_spec(spec, cands)
+    assert [(i.name, i.joint) for i in full_spec.effects] == [("coulomb_viscous", 3), ("coulomb_viscous", 6)]
+    assert all(np.array_equal(i.theta, [0.0, 0.0]) for i in full_spec.effects)
+    assert candidate_spec(spec, [{"strength": 0.9}]) is spec
+    th = [normalise_candidate(c, full_spec)["theta"] for c in cands]
+    np.testing.assert_array_equal(th[0], [[0.0, 0.0], [0.0, 0.0]])
+    np.testing.assert_array_equal(th[1], [[2.0, 0.3], [0.0, 0.0]])
+    np.testing.assert_array_equal(th[2], [[1.0, 0.0], [0.0, 0.5]])
+    np.testing.assert_array_equal(normalise_candidate(cands[0], full_spec)["strength"], np.full(10, 0.9))
+    with pytest.raises(ValueError, match="the spec has no such effect"):
+        normalise_candidate({"coulomb_viscous@left_hip_pitch": {"F_c": 1.0}}, full_spec)
+    with pytest.raises(ValueError, match="unknown parameter"):
+        normalise_candidate({"coulomb_viscous@left_knee_pitch": {"Fc": 1.0}}, full_spec)
+    with pytest.raises(ValueError, match=r"expected \{parameter: value\}"):
+        normalise_candidate({"coulomb_viscous@left_knee_pitch": 2.0}, full_spec)
+    with pytest.raises(ValueError, match="unknown effect 'coulomb'"):
+        candidate_spec(spec, [{"coulomb@left_knee_pitch": {"F_c": 1.0}}])
+
+
+def test_candidate_command_line_syntax():
+    import argparse
+
+    from legged_tendon.sysid.newton.cli import _candidate
+
+    assert _candidate("strength=0.9,K=6e5") == {"strength": 0.9, "K": 6e5}
+    assert _candidate("coulomb_viscous@left_knee_pitch.F_c=2, coulomb_viscous@left_knee_pitch.b=0.3,lam=0.1") == {
+        "coulomb_viscous@left_knee_pitch": {"F_c": 2.0, "b": 0.3}, "lam": 0.1}
+    for bad, msg in (("coulomb_viscous@left_knee_pitch=2", "an effect parameter is"), ("strength", "name=value"),
+                     ("strength=x", "not a number")):
+        with pytest.raises(argparse.ArgumentTypeError, match=msg):
+            _candidate(bad)
+
+
+def test_friction_in_the_chain_matches_formula(device, rng):
+    """The joint friction the replay's worlds simulate: the coulomb_viscous effect in the simulator's chain
+    (Warp), one (F_c, b) per world and joint, against the nominal chain (NumPy backend) minus the formula."""
+    from legged_tendon.actuator.warp_chain import WarpChain
 
     n, d = 64, 10
-    tau, qd = rng.normal(0, 20, (n, d)), rng.normal(0, 0.2, (n, d))
+    eff = get_effect("coulomb_viscous")
+    use = ChainUse(control_type="T", elastic="none", action_scale=(1.0,) * 5)
+    nominal = ActuatorSpec.build(task_setup("biped_jump").actuator_params, use, effects=())
+    spec = nominal.with_effects([EffectInstance(eff, j, eff.null()) for j in range(d)])
+    q, qd = rng.normal(0, 0.3, (n, d)), rng.normal(0, 0.2, (n, d))
+    tau = rng.normal(0, 20, (n, d))
     fc, b = rng.uniform(0, 3, (n, d)), rng.uniform(0, 1, (n, d))
+    chain = WarpChain(spec, n, device)
+    chain.set_env_params(theta=np.stack([fc, b], axis=-1))
     arr = lambda x: wp.array(x.astype(np.float32), dtype=float, device=device)
     out = wp.zeros((n, d), dtype=float, device=device)
-    wp.launch(joint_friction_kernel, dim=(n, d), inputs=[arr(tau), arr(qd), arr(fc), arr(b), 0.05], outputs=[out],
-              device=device)
-    expected = tau - fc * np.tanh(qd / 0.05) - b * qd  # written out: Coulomb (tanh sign, 0.05 rad/s) + viscous
-    np.testing.assert_allclose(out.numpy(), expected, rtol=1e-5, atol=1e-4)
+    chain.step(arr(q), arr(qd), arr(tau), out)
+    ref = chain_step(nominal, q, qd, tau, np.zeros((n, d)))
+    expected = ref["tau_j"] - fc * np.tanh(qd / 0.05) - b * qd  # written out: Coulomb (tanh sign, 0.05 rad/s) + viscous
+    np.testing.assert_allclose(out.numpy(), expected, rtol=1e-4, atol=1e-3)
+    np.testing.assert_allclose(chain.buffers["tau_j"].numpy(), expected, rtol=1e-4, atol=1e-3)
+    # the friction changes the joint torque, not the motor torque
+    np.testing.assert_allclose(chain.buffers["tau_m"].numpy(), ref["tau_m"], rtol=1e-4, atol=1e-3)
+    assert np.max(np.abs(expected - ref["tau_j"])) > 1.0
 
 
 # ---------------------------------------------------------------------------------------- bad input
@@ -200,8 +270,14 @@ def test_bad_input_raises_one_line_errors(log, backend):
             ShootingConfig(k=bad_k)
     with pytest.raises(ValueError, match="k: 150 samples per window do not fit a log of 150 samples"):
         NewtonBackend([{}], replace(backend.config, k=150)).run(log)
-    with pytest.raises(ValueError, match=r"unknown parameter\(s\) \['stiffness'\]"):
+    with pytest.raises(ValueError, match="unknown parameter 'stiffness'"):
         NewtonBackend([{"stiffness": 1.0}], backend.config).run(log)
+    with pytest.raises(ValueError, match="unknown parameter 'coulomb'"):  # the old key: now coulomb_viscous@<joint>
+        NewtonBackend([{"coulomb": 2.0}], backend.config).run(log)
+    with pytest.raises(ValueError, match="unknown joint 'left_elbow'"):
+        NewtonBackend([{"coulomb_viscous@left_elbow": {"F_c": 1.0}}], backend.config).run(log)
+    with pytest.raises(ValueError, match="outside its physical bounds"):
+        NewtonBackend([{"coulomb_viscous@left_knee_pitch": {"F_c": -1.0}}], backend.config).run(log)
     with pytest.raises(ValueError, match="candidate strength"):
         NewtonBackend([{"strength": -1.0}], backend.config).run(log)
     with pytest.raises(ValueError, match="command_timing"):

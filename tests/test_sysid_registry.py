@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -116,8 +118,13 @@ def test_parameter_vectors_are_checked():
     assert eff.to_vector({"F_c": 2.0}).tolist() == [2.0, 0.0]
     with pytest.raises(EffectError, match="unknown parameter"):
         eff.to_vector({"Fc": 1.0})
-    with pytest.raises(EffectError, match="outside its physical bounds"):
+    with pytest.raises(EffectError, match=re.escape("effect 'coulomb_viscous': F_c = -1.0 N*m outside its physical "
+                                                     "bounds [0.0, 30.0]")):
         eff.to_vector({"F_c": -1.0})
+    # the value's repr (no rounding that would hide why it is out), no unit for a dimensionless parameter
+    with pytest.raises(EffectError, match=re.escape("effect 'current_saturation': rho = 0.19999999999999996 outside "
+                                                     "its physical bounds [0.2, 1.0]")):
+        get_effect("current_saturation").to_vector({"rho": 1.0 - 0.8})
     with pytest.raises(EffectError, match="expected 2 parameters"):
         eff.to_vector(np.zeros(3))
     with pytest.raises(EffectError, match="finite"):

@@ -1,6 +1,6 @@
-"""End to end on the CPU: a 2-iteration PPO run of biped_jump with 4 envs (train.train with the
-CLI's arguments, logs under a temporary folder), then play (metrics, TorchScript + ONNX export,
-rollout log, USD animation) on that run. The ONNX export is checked with onnxruntime here against
+"""End to end on the CPU: a 2-iteration PPO run of biped_jump with 4 envs (scripts/train.py, logs
+under a temporary folder), then play (metrics, TorchScript + ONNX export, rollout log, USD animation)
+on that run, and ``--resume`` of that run. The ONNX export is checked with onnxruntime here against
 the TorchScript export and the runner's policy on real observations, independently of
 ``export.check_onnx``."""
 
@@ -15,11 +15,12 @@ import torch
 
 from legged_tendon.measurements import read_log
 from legged_tendon.rl.play import add_play_args, load_policy, play
-from legged_tendon.rl.train import train
+from legged_tendon.scripts import train as train_script
 from legged_tendon.utils.cli import base_parser, check_args
 
 NUM_ENVS = 4
 ITERATIONS = 2
+SEED = 11
 PLAY_SECONDS = 0.6  # 30 control steps of 0.02 s
 PLAY_ENVS = 2
 # third-party deprecations raised inside rsl_rl's exporters (torch.jit.script/load, torch.onnx)
@@ -36,14 +37,21 @@ def cli_args(argv: list[str], with_play: bool = False):
     return check_args(ap, ap.parse_args(argv))
 
 
+TRAIN_ARGV = ["--task", "biped_jump", "--num_envs", str(NUM_ENVS), "--max_iterations", str(ITERATIONS),
+              "--device", "cpu", "--run_name", "test", "--seed", str(SEED)]
+
+
 @pytest.fixture(scope="module")
-def run_dir(tmp_path_factory) -> Path:
-    root = tmp_path_factory.mktemp("logs")
-    args = cli_args(["--task", "biped_jump", "--num_envs", str(NUM_ENVS), "--max_iterations", str(ITERATIONS),
-                     "--device", "cpu", "--run_name", "test"])
-    out = train(args, log_root=root)
-    assert out.parent == root / "biped_jump"  # logs/<experiment>/<stamp>_<run_name>
-    return out
+def log_root(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("logs")
+
+
+@pytest.fixture(scope="module")
+def run_dir(log_root) -> Path:
+    assert train_script.main(TRAIN_ARGV + ["--log_root", str(log_root)]) == 0
+    runs = list((log_root / "biped_jump").iterdir())  # logs/<experiment>/<stamp>_<run_name>
+    assert len(runs) == 1 and runs[0].is_dir(), runs
+    return runs[0]
 
 
 @pytest.fixture(scope="module")
@@ -75,8 +83,18 @@ def test_saved_configs(run_dir):
     assert train_cfg["obs_groups"] == {"actor": ["policy"], "critic": ["critic"]}
     assert train_cfg["actor"]["hidden_dims"] == [256, 256, 128]
     assert train_cfg["algorithm"]["learning_rate"] == 3.0e-4
+    assert env_cfg["actuator"]["file"] is None  # the robot's own actuators.toml
+    assert env_cfg["sim"]["physics_dt"] == 0.005 and "dt" not in env_cfg["sim"]
     args = json.loads((run_dir / "args.json").read_text())
-    assert args["task"] == "biped_jump" and args["max_iterations"] == ITERATIONS and args["device"] == "cpu"
+    assert args["task"] == "biped_jump" and args["iterations"] == ITERATIONS and args["device"] == "cpu"
+    assert args["seed"] == SEED and args["num_envs"] == NUM_ENVS and args["resume_from"] is None
+
+
+@pytest.mark.xfail(strict=True, reason="library bug: scripts/train.py records sys.argv[1:] in args.json, not the "
+                                       "argv given to main(argv)")
+def test_args_json_records_the_command_line(run_dir, log_root):
+    args = json.loads((run_dir / "args.json").read_text())
+    assert args["argv"] == TRAIN_ARGV + ["--log_root", str(log_root)]
 
 
 def test_tensorboard_has_scalars(run_dir):
@@ -154,7 +172,7 @@ def test_play_usd_animation(played):
 def loader_env():
     from legged_tendon.envs.registry import make_env
 
-    env, _ = make_env("biped_jump", {"env.num_envs": NUM_ENVS, "noise.add_noise": False}, device="cpu", seed=5)
+    env, _ = make_env("biped_jump", {"env.num_envs": NUM_ENVS, "observations.add_noise": False}, device="cpu", seed=5)
     return env
 
 
@@ -185,3 +203,33 @@ def test_onnx_matches_torchscript_and_runner_policy(played, run_dir, loader_env)
     # the normaliser is in the exports: the raw MLP on un-normalised observations would differ
     runner_mlp_raw = policy.mlp(torch.from_numpy(x)).detach().numpy()
     assert np.abs(runner_mlp_raw - want).max() > 1e-4
+
+
+# ---------------------------------------------------------------------------------------- resume
+def test_resume_continues_the_run_in_a_new_folder(run_dir, log_root):
+    last = run_dir / f"model_{ITERATIONS - 1}.pt"
+    before = {p.name for p in run_dir.iterdir()}
+    assert train_script.main(["--task", "biped_jump", "--num_envs", str(NUM_ENVS), "--max_iterations", "1",
+                              "--device", "cpu", "--run_name", "resumed", "--resume", "--load_run", str(run_dir),
+                              "--log_root", str(log_root)]) == 0
+    assert {p.name for p in run_dir.iterdir()} == before  # the resumed run writes elsewhere
+    new = [d for d in (log_root / "biped_jump").iterdir() if d.name.endswith("_resumed")]
+    assert len(new) == 1
+    args = json.loads((new[0] / "args.json").read_text())
+    assert args["resume_from"] == str(last) and args["iterations"] == 1
+    # rsl_rl continues after the loaded iteration: one more iteration is iteration ITERATIONS
+    assert sorted(p.name for p in new[0].glob("model_*.pt")) == [f"model_{ITERATIONS}.pt"]
+    ck = torch.load(new[0] / f"model_{ITERATIONS}.pt", weights_only=False, map_location="cpu")
+    assert ck["iter"] == ITERATIONS
+    old = torch.load(last, weights_only=False, map_location="cpu")["actor_state_dict"]
+    n = lambda sd: int(sd["obs_normalizer.count"])
+    assert n(ck["actor_state_dict"]) > n(old) > 0  # warm start: the normaliser statistics carried on
+
+
+def test_resume_without_checkpoints_is_a_one_line_error(capsys, tmp_path):
+    with pytest.raises(SystemExit) as exc:
+        train_script.main(["--device", "cpu", "--resume", "--log_root", str(tmp_path)])
+    assert exc.value.code == 2
+    errors = [ln for ln in capsys.readouterr().err.splitlines() if "error:" in ln]
+    assert len(errors) == 1 and "--resume" in errors[0] and "no runs with checkpoints" in errors[0]
+    assert list(tmp_path.iterdir()) == []

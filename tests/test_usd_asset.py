@@ -261,13 +261,15 @@ def _stand(model, solver, seconds: float) -> tuple[np.ndarray, np.ndarray]:
     import newton
     import warp as wp
 
+    from legged_tendon.actuator.spec import ActuatorSpec, ChainUse
+    from legged_tendon.actuator.warp_chain import WarpChain
     from legged_tendon.assets.actuator_params import load_actuator_params
-    from legged_tendon.kernels.chain import ActuatorChain, ChainConfig
 
     p = load_robot_params()
     q0 = tuple(p.default_angle("left", j) for j in JOINT_NAMES)
-    chain = ActuatorChain(load_actuator_params(ROBOT_DIR / "actuators.toml"),
-                          ChainConfig(control_type="P", default_q=q0, kp=(500.0,) * 5, kd=(10.0,) * 5), 1, device="cpu")
+    use = ChainUse(control_type="P", default_q=q0, kp=(500.0,) * 5, kd=(10.0,) * 5)
+    chain = WarpChain(ActuatorSpec.build(load_actuator_params(ROBOT_DIR / "actuators.toml"), use), 1, device="cpu",
+                      dt=0.005)
     state, control = model.state(), model.control()
     newton.eval_fk(model, state.joint_q, state.joint_qd, state)
     q = state.joint_q.reshape((1, 17))[:, 7:]

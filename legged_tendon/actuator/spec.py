@@ -32,6 +32,7 @@ from legged_tendon.actuator.modes import (
     check_choice,
 )
 from legged_tendon.assets.actuator_params import ActuatorParams
+from legged_tendon.assets.robot_params import JOINT_NAMES, LEG_NAMES
 
 
 @dataclass(frozen=True)
@@ -222,8 +223,6 @@ class ActuatorSpec:
 def default_joint_names(num_legs: int, M: int) -> tuple[str, ...]:
     """Column names when none are given: the biped's joint names for 2 legs of 5, else ``leg<l>_j<i>``."""
     if num_legs == 2 and M == 5:
-        from legged_tendon.assets.robot_params import JOINT_NAMES, LEG_NAMES
-
         return tuple(f"{s}_{j}" for s in LEG_NAMES for j in JOINT_NAMES)
     return tuple(f"leg{leg}_j{i}" for leg in range(num_legs) for i in range(M))
 

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from legged_tendon.actuator.modes import BOUND_MODES, BOX_MAPPINGS, DELTA_SIGNS
+from legged_tendon.kernels.transmission_ref import check_invertible
 
 # section -> key -> (kind, expected length or None)
 _SCHEMA: dict[str, dict[str, tuple[str, int | None]]] = {
@@ -189,9 +190,7 @@ def _validate(p: ActuatorParams) -> None:
         _fail(where, f"motors.max_speed {p.max_speed.tolist()}: implausible (rpm or deg/s given instead of rad/s?)")
     if p.pulleys:
         _check_pulley_ratios(p, where)
-    # invertibility of the torque map (imported here to avoid a cycle at module import)
-    from legged_tendon.kernels.transmission_ref import check_invertible
-
+    # invertibility of the torque map
     try:
         check_invertible(p.torque_map(), "coupling.J_m2j (with ratios.k)")
     except ValueError as exc:

@@ -62,6 +62,14 @@ def _f(*xs: float) -> str:
     return " ".join(f"{x:.6g}" for x in xs)
 
 
+STANDING_CLEARANCE = 0.002  # m: the feet start this far above the ground (no initial penetration)
+
+
+def initial_base_height(p: RobotParams) -> float:
+    """Base height the robot starts at, m: the standing height plus STANDING_CLEARANCE."""
+    return standing_height(p) + STANDING_CLEARANCE
+
+
 def standing_height(p: RobotParams) -> float:
     """Base-origin height (m) with the feet flat on the ground in the default pose."""
     lg = p.leg
@@ -124,7 +132,7 @@ def mjcf_string(p: RobotParams) -> str:
     t, jt = p.torso, p.joints
     sx, sy, sz = t["size"]
     top = t["center_z"] + sz / 2
-    z0 = standing_height(p) + 0.002
+    z0 = initial_base_height(p)
     arm_y = sy / 2 + t["arm_radius"] + 0.01
     lines = [
         f'<mujoco model="{p.name}">',

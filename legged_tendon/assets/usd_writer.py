@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from legged_tendon.assets.mjcf_writer import Inertial, standing_height, torso_inertial
+from legged_tendon.assets.mjcf_writer import Inertial, initial_base_height, torso_inertial
 from legged_tendon.assets.robot_params import LEG_NAMES, RobotParams
 
 USD_AXES = {"hip_pitch": "Y", "hip_roll": "X", "hip_yaw": "Z", "knee_pitch": "Y", "ankle_pitch": "Y"}
@@ -99,7 +99,7 @@ def robot_bodies(p: RobotParams) -> list[BodySpec]:
     for s, name in ((1, "left_arm"), (-1, "right_arm")):
         z_top, z_bottom = top - 0.04 - t["arm_radius"], top - 0.04 - t["arm_length"] + t["arm_radius"]
         base_shapes.append(_capsule_z(name, z_top, z_bottom, t["arm_radius"], _ARM_RGBA, y=s * arm_y))
-    bodies = [BodySpec("base", None, (0.0, 0.0, _g(standing_height(p) + 0.002)), torso_inertial(p), None,
+    bodies = [BodySpec("base", None, (0.0, 0.0, _g(initial_base_height(p))), torso_inertial(p), None,
                        tuple(base_shapes))]
     L, r, L2, r2 = lg["thigh_length"], lg["thigh_radius"], lg["shank_length"], lg["shank_radius"]
     fx, fy, fz = lg["foot_size"]

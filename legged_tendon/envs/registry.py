@@ -6,6 +6,8 @@ from dataclasses import dataclass
 from typing import Any, Mapping
 
 from legged_tendon.envs.base.config import Cfg, ConfigError, resolve
+from legged_tendon.envs.biped_jump import config as biped_cfg
+from legged_tendon.envs.biped_jump.biped_jump import BipedJump
 
 
 @dataclass(frozen=True)
@@ -27,13 +29,11 @@ def register_task(name: str, env_class: type, env_cfg: type, train_cfg: type) ->
 
 
 def task_names() -> list[str]:
-    _register_builtin()
     return sorted(_TASKS)
 
 
 def get_task(name: str) -> Task:
     """Look up a registered task (one-line error listing the known names)."""
-    _register_builtin()
     if name not in _TASKS:
         raise ConfigError(f"unknown task {name!r} (registered: {', '.join(sorted(_TASKS))})")
     return _TASKS[name]
@@ -51,17 +51,6 @@ def make_train_cfg(name: str, overrides: Mapping[str, Any] | None = None) -> Cfg
     return resolve(get_task(name).train_cfg, overrides)
 
 
-_BUILTIN_DONE = False
-
-
-def _register_builtin() -> None:
-    global _BUILTIN_DONE
-    if _BUILTIN_DONE:
-        return
-    _BUILTIN_DONE = True
-    from legged_tendon.envs.biped_jump import config as c
-    from legged_tendon.envs.biped_jump.biped_jump import BipedJump
-
-    register_task("biped_jump", BipedJump, c.BipedJumpCfg, c.BipedJumpCfgPPO)
-    register_task("biped_jump_static", BipedJump, c.BipedJumpStaticCfg, c.BipedJumpStaticCfgPPO)
-    register_task("biped_jump_direct", BipedJump, c.BipedJumpDirectCfg, c.BipedJumpDirectCfgPPO)
+register_task("biped_jump", BipedJump, biped_cfg.BipedJumpCfg, biped_cfg.BipedJumpCfgPPO)
+register_task("biped_jump_static", BipedJump, biped_cfg.BipedJumpStaticCfg, biped_cfg.BipedJumpStaticCfgPPO)
+register_task("biped_jump_direct", BipedJump, biped_cfg.BipedJumpDirectCfg, biped_cfg.BipedJumpDirectCfgPPO)

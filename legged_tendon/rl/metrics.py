@@ -72,8 +72,9 @@ def jump_metrics(ro: Rollout, min_flight_s: float = 0.04, upright_window_s: floa
         per_env["foot_clearance"].append(float(np.mean(clear)) if clear else 0.0)
         per_env["jumps_per_s"].append(njumps / dur if dur > 0 else 0.0)
     valid = ~ro.done  # drop the reset samples
-    over = (np.abs(c["tau_j"]) > c["tau_j_safe"] + 1e-6)[valid]
-    power = np.abs(c["tau_j"] * c["qd"])
+    tau_j = c.get("x_tau_j_applied", c["tau_j"])  # the applied torque (a sensor effect changes only the reading)
+    over = (np.abs(tau_j) > c["tau_j_safe"] + 1e-6)[valid]
+    power = np.abs(tau_j * c["qd"])
     qd = c["qd"]
     jitter = np.sqrt(np.mean((qd[2:] - 2 * qd[1:-1] + qd[:-2]) ** 2, axis=(0, 2)))
     overshoot = np.maximum(np.abs(c["tau_cmd"]) - c["tau_m_bound"], 0.0)
@@ -86,7 +87,7 @@ def jump_metrics(ro: Rollout, min_flight_s: float = 0.04, upright_window_s: floa
         "pitch_rms": np.sqrt(np.mean(pitch**2, axis=0)),
         "dof_vel_jitter": jitter,
         "torque_overshoot": overshoot.mean(axis=(0, 2)),
-        "over_bound_share": (np.abs(c["tau_j"]) > c["tau_j_safe"] + 1e-6).mean(axis=(0, 2)),
+        "over_bound_share": (np.abs(tau_j) > c["tau_j_safe"] + 1e-6).mean(axis=(0, 2)),
     }
     for k, v in env_metrics.items():
         out[k], out[f"{k}_std"] = float(np.mean(v)), float(np.std(v))

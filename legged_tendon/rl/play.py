@@ -10,6 +10,7 @@ from legged_tendon.envs.base.config import resolve
 from legged_tendon.envs.registry import get_task
 from legged_tendon.measurements import write_log
 from legged_tendon.rl.export import check_onnx, export_policy
+from legged_tendon.rl.figures import rollouts_figure
 from legged_tendon.rl.metrics import format_metrics, jump_metrics
 from legged_tendon.rl.rollout import record
 from legged_tendon.rl.runner import Runner
@@ -79,8 +80,6 @@ def play(args: argparse.Namespace, log_root: Path | None = None) -> dict:
         p = write_usd_animation(env.worlds.model, ro.body_q.reshape(T, -1, 7), fps=1.0 / env.dt,
                                 path=out / "rollout.usda", num_worlds=1, overwrite=True)
         print(f"[play] USD animation {p}")
-    from legged_tendon.rl.figures import rollouts_figure
-
     fig = rollouts_figure([(ro, args.task)], out / "rollout.png", f"{args.task}: {run_dir.name} / {ckpt.name}, env 0")
     print(f"[play] plot {fig}")
     write_json_atomic(out / "metrics.json", {"checkpoint": str(ckpt), "task": args.task, "num_envs": num_envs,

@@ -23,7 +23,8 @@ _CHANNELS: dict[str, Callable] = {
     "q_target": lambda e: e.act["q_target"],
     "tau_cmd": lambda e: e.act["tau_cmd"],
     "tau_m": lambda e: e.act["tau_m"],
-    "tau_j": lambda e: e.act["tau_j"],
+    "tau_j": lambda e: e.act["tau_j_meas"],         # the joint-torque sensor's reading (the log is a measurement)
+    "x_tau_j_applied": lambda e: e.act["tau_j"],    # the joint torque the physics received
     "tau_j_safe": lambda e: e.act["tau_j_safe"],
     "tau_m_bound": lambda e: e.act["tau_m_bound"],
     "actions": lambda e: e.actions,

@@ -86,7 +86,7 @@ def raw_physics_rate(env, steps: int) -> float:
 
 
 def bench_size(task: str, n: int, device: str, steps: int, ppo_iters: int, compile_post: bool | str = "auto",
-               graph: bool = False, check_steps: int = 20) -> dict:
+               graph: bool = False, check_steps: int = 20, effects_file: str | None = None) -> dict:
     import torch
     import warp as wp
 
@@ -102,7 +102,8 @@ def bench_size(task: str, n: int, device: str, steps: int, ppo_iters: int, compi
     env, _ = make_env(task, over, device=device)
     build_s = time.perf_counter() - t0
     zeros = torch.zeros(n, env.num_actions, device=device)
-    rand = lambda: 0.5 * torch.randn(n, env.num_actions, device=device)
+    na = env.num_actions
+    rand = lambda: 0.5 * torch.randn(n, na, device=device)
     w = env.worlds
     r = {"envs": n, "device": device, "build_s": build_s, "post_graph": env.post_graph is not None,
          "compiled": env.post_compiled}
@@ -135,6 +136,12 @@ def bench_size(task: str, n: int, device: str, steps: int, ppo_iters: int, compi
     else:
         r["gpu_mem_per_env_kb"] = float("nan")
     r["ppo_samples_s"] = _ppo_rate(env, task, device, ppo_iters)
+    if effects_file:  # the same step with an actuator file's effects simulated
+        del env
+        fx, _ = make_env(task, {**over, "actuator.file": effects_file}, device=device)
+        fx.reset()
+        r["effects_file"], r["effects_count"] = effects_file, len(fx.chain.spec.effects)
+        r["step_rand_effects_s"] = _rate(lambda: fx.step(rand()), fx, steps)
     return r
 
 
@@ -174,6 +181,11 @@ def format_table(rows: list[dict]) -> str:
                    f"{100.0 * r['chain_s'] / tot:>6.2f} {r['gpu_mem_per_env_kb']:>7.1f} "
                    f"{r['host_syncs_per_step']:>5.1f} {r['ppo_samples_s']:>11.0f}")
     for r in rows:
+        if "step_rand_effects_s" in r:
+            out.append(f"{r['device']} {r['envs']}: env.step (random actions) with {r['effects_file']} "
+                       f"({r['effects_count']} effects simulated) {r['envs'] / r['step_rand_effects_s']:.0f} steps/s = "
+                       f"{r['step_rand_s'] / r['step_rand_effects_s']:.3f} x the nominal chain's")
+    for r in rows:
         if "check" in r:
             opt = ("graph" if r["post_graph"] else "") + (" + compile" if r["compiled"] else "")
             out.append(f"{r['device']} {r['envs']}: eager env.step (random actions) {r['envs'] / r['step_rand_eager_s']:.0f}"
@@ -199,6 +211,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--compile", choices=["auto", "on", "off"], default="auto",
                     help="torch.compile the post-physics step (default auto: on CUDA)")
     ap.add_argument("--graph", action="store_true", help="capture the post-physics step as a torch CUDA graph")
+    ap.add_argument("--effects", default=None, metavar="FILE",
+                    help="also time env.step with this actuator file's effects simulated (e.g. plant_hidden_effects.toml)")
     ap.add_argument("--tol", type=float, default=None,
                     help="allowed optimised-vs-eager max |obs diff| (default 1e-5; 1e-3 when compiled); beyond it "
                          "the benchmark exits 1")
@@ -209,7 +223,8 @@ def main(argv: list[str] | None = None) -> int:
     for n in args.envs:
         print(f"[bench] {args.task} envs={n} device={args.device} ...", file=sys.stderr, flush=True)
         rows.append(bench_size(args.task, n, args.device, args.steps, args.ppo_iters,
-                               {"auto": "auto", "on": True, "off": False}[args.compile], args.graph))
+                               {"auto": "auto", "on": True, "off": False}[args.compile], args.graph,
+                               effects_file=args.effects))
         print(format_table(rows[-1:]), flush=True)  # each size as soon as it is measured
         if args.json:
             with open(args.json, "w") as f:

@@ -26,6 +26,7 @@ from legged_tendon.actuator.numpy_chain import ELASTIC, OUTPUTS, ChainInputs, co
 from legged_tendon.assets.actuator_params import ActuatorParams
 from legged_tendon.kernels.transmission_ref import joint_to_motor_pos
 from legged_tendon.measurements import Log, LogError, validate_log
+from legged_tendon.sysid.metrics import robust_sigma
 from legged_tendon.sysid.phases import phase_labels
 
 REQUIRED = ("q", "qd", "m_pos", "tau_cmd")
@@ -231,8 +232,6 @@ def state_estimate(q_meas: np.ndarray, qd_meas: np.ndarray, dt: float, config: R
 def input_noise(data: ReplayData) -> tuple[np.ndarray, np.ndarray]:
     """Noise scale of the logged joint position and velocity per column (rad, rad/s), from fifth
     differences (the motion barely enters them at a control rate)."""
-    from legged_tendon.sysid.model import robust_sigma
-
     v = data.valid
     return robust_sigma(data.q_meas[v], order=5), robust_sigma(data.qd_meas[v], order=5)
 

@@ -2,8 +2,22 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy import stats
+
+from legged_tendon.sysid.evidence import ccf
+
+MAD_TO_SIGMA = 1.4826  # sigma of a normal distribution per median absolute deviation
+
+
+def robust_sigma(r: np.ndarray, order: int = 3) -> np.ndarray:
+    """Noise scale of each column of r (n, k) from ``order``-th differences (white-noise calibrated:
+    the variance of a k-th difference of white noise is binom(2k, k) sigma^2)."""
+    d = np.diff(r, n=order, axis=0)
+    med = np.median(d, axis=0)
+    return MAD_TO_SIGMA * np.median(np.abs(d - med), axis=0) / np.sqrt(math.comb(2 * order, order))
 
 
 def fit_percent(y: np.ndarray, yhat: np.ndarray) -> float:
@@ -49,7 +63,6 @@ def ljung_box(r: np.ndarray, lags: int = 20) -> tuple[float, float]:
 
 def max_cross_correlation(r: np.ndarray, u: np.ndarray, maxlag: int) -> tuple[float, int]:
     """Largest |corr(r[t], u[t - k])| over k in [-maxlag, maxlag] and its lag."""
-    from legged_tendon.sysid.evidence import ccf
 
     lags, rho = ccf(np.asarray(r, float), np.asarray(u, float), maxlag)
     i = int(np.argmax(np.abs(rho)))

@@ -10,7 +10,6 @@ divided by sqrt(20)): smooth model errors (a delay, a saturation) barely enter i
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -19,17 +18,7 @@ import numpy as np
 from legged_tendon.actuator.effects.base import STAGES, EffectInstance
 from legged_tendon.actuator.numpy_chain import Signals, first_stage, run_chain
 from legged_tendon.sysid.data import ReplayData
-
-MAD_TO_SIGMA = 1.4826
-
-
-def robust_sigma(r: np.ndarray, order: int = 3) -> np.ndarray:
-    """Noise scale of each column of r (n, k) from ``order``-th differences (white-noise calibrated:
-    the variance of a k-th difference of white noise is binom(2k, k) sigma^2)."""
-    d = np.diff(r, n=order, axis=0)
-    med = np.median(d, axis=0)
-    return MAD_TO_SIGMA * np.median(np.abs(d - med), axis=0) / np.sqrt(math.comb(2 * order, order))
-
+from legged_tendon.sysid.metrics import MAD_TO_SIGMA, robust_sigma  # noqa: F401  (re-used names)
 
 Column = tuple[str, int]
 

@@ -23,12 +23,9 @@ import numpy as np
 from legged_tendon import ROBOTS_DIR
 from legged_tendon.actuator.spec import ActuatorSpec, ChainUse
 from legged_tendon.assets.actuator_params import ActuatorParams, load_actuator_params
-from legged_tendon.assets.mjcf_writer import standing_height
+from legged_tendon.assets.mjcf_writer import initial_base_height
 from legged_tendon.assets.robot_params import JOINT_NAMES, LEG_NAMES, RobotParams, load_robot_params
 from legged_tendon.envs.base.config import Cfg, ConfigError
-
-STANDING_CLEARANCE = 0.002  # m: the feet start this far above the ground (no initial penetration)
-
 
 def mjcf_joint_names(path: Path) -> tuple[str, ...]:
     """Names of the MJCF's actuated (hinge/slide) joints in document order (Newton's DOF order)."""
@@ -81,8 +78,8 @@ class RobotSetup:
         joint_names: actuated joints, from the MJCF (left leg, then right).
         default_q: (D,) default pose, rad.
         joint_limits: (D, 2) joint ranges, rad.
-        base_height: base height the worlds start at, m (standing height + STANDING_CLEARANCE unless
-            ``init_state.base_height`` sets it).
+        base_height: base height the worlds start at, m (``assets.mjcf_writer.initial_base_height``: the
+            standing height + STANDING_CLEARANCE, unless ``init_state.base_height`` sets it).
         physics_dt, control_dt: s; decimation: physics substeps per control step.
         spec: the actuator spec (the file's effects included).
     """
@@ -124,7 +121,7 @@ class RobotSetup:
         default_q = np.array([robot.default_angle(s, j) for s, j in split])
         limits = np.array([robot.joint_range(s, j) for s, j in split])
         h = cfg.init_state.base_height
-        base_height = float(standing_height(robot) + STANDING_CLEARANCE if h is None else h)
+        base_height = float(initial_base_height(robot) if h is None else h)
         dec = cfg.control.decimation
         if isinstance(dec, bool) or not isinstance(dec, int) or dec < 1:
             raise ConfigError(f"control.decimation: expected an integer >= 1, got {dec!r}")

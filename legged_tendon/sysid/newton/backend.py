@@ -18,7 +18,7 @@ worlds (GPU when present, CPU otherwise), so C candidates cost one replay of C x
   tick). Default: the log's ``conventions["command_timing"]``, else "end" for ``source == "play"`` logs
   and "start" otherwise.
 * **Rate.** Sample period dt = 1 / rate_hz; physics substeps = round(dt / physics_dt) (physics_dt:
-  the task's ``sim.dt`` unless given).
+  the task's ``sim.physics_dt`` unless given).
 * **Outputs.** Joints: q (rad), qd (rad/s). Base: base_pos (m), base_rpy (roll, pitch, yaw, rad; the
   prediction unwrapped next to the measurement), base_lin_vel (m/s), base_ang_vel (rad/s), world frame.
 * **Splits and phases** as the actuator replay: ``block_s`` blocks, every round(1/holdout_fraction)-th
@@ -39,10 +39,15 @@ import numpy as np
 
 from legged_tendon.actuator.spec import ActuatorSpec
 from legged_tendon.assets.actuator_params import ActuatorParams
+from legged_tendon.envs.base.config import resolve
 from legged_tendon.envs.base.setup import RobotSetup
+from legged_tendon.envs.registry import get_task
 from legged_tendon.measurements import Log, LogError, validate_log
+from legged_tendon.sim.world import SimSettings
+from legged_tendon.sysid.compare import compare_prediction
 from legged_tendon.sysid.newton.candidates import CandidateScores, candidate_spec, normalise_candidate, world_params
 from legged_tendon.sysid.newton.result import ShootingResult, block_split, prediction_channels, quat_to_rpy
+from legged_tendon.sysid.newton.shooting import ShootingEngine
 from legged_tendon.sysid.phases import phase_labels
 from legged_tendon.sysid.replay import Prediction
 
@@ -65,7 +70,7 @@ class ShootingConfig:
             ``meta["task"]``, else "biped_jump").
         control_type: "P" or "T" (None: the task's).
         command_timing: "end" or "start" (None: see the module doc).
-        physics_dt: physics substep, s (None: the task's ``sim.dt``).
+        physics_dt: physics substep, s (None: the task's ``sim.physics_dt``).
         holdout_fraction: share of blocks held out (0 < f <= 0.5).
         block_s: block length of the split, s.
         device: Warp device (None: "cuda:0" when a GPU is present, else "cpu").
@@ -117,9 +122,6 @@ def default_device() -> str:
 def task_setup(task: str, params: ActuatorParams | None = None) -> RobotSetup:
     """The task's robot set-up (no simulator is built), the same the env uses; ``params`` replaces the actuator
     file's contents (their ``[[effects]]`` included)."""
-    from legged_tendon.envs.base.config import resolve
-    from legged_tendon.envs.registry import get_task
-
     setup = RobotSetup.from_cfg(resolve(get_task(task).env_cfg))
     if params is None:
         return setup
@@ -282,11 +284,6 @@ class NewtonBackend:
                               cost_channels=tuple(cfg.cost_channels))
 
     def _engine(self, task: str, setup: RobotSetup, spec: ActuatorSpec, dt: float, substeps: int, n: int):
-        from legged_tendon.envs.base.config import resolve
-        from legged_tendon.envs.registry import get_task
-        from legged_tendon.sim.world import SimSettings
-        from legged_tendon.sysid.newton.shooting import ShootingEngine
-
         sim = resolve(get_task(task).env_cfg).sim
         settings = SimSettings(control_dt=dt, substeps=substeps, solver=sim.solver, iterations=int(sim.iterations),
                                ls_iterations=int(sim.ls_iterations), njmax=int(sim.njmax), nconmax=int(sim.nconmax),
@@ -311,6 +308,4 @@ def evaluate_candidates(log: Log, candidates: Sequence[Mapping], config: Shootin
 
 def compare_whole_robot(log: Log, backend: NewtonBackend):
     """(joints, base) CompareResults of the backend's selected candidate."""
-    from legged_tendon.sysid.compare import compare_prediction
-
     return compare_prediction(backend.predict(log)), compare_prediction(backend.predict_base(log))

@@ -13,8 +13,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import torch
 
+from legged_tendon.envs.registry import make_env
 from legged_tendon.measurements import Log
+from legged_tendon.rl.play import eval_overrides
+from legged_tendon.rl.rollout import record
 
 CROUCH = (-0.5, 0.0, 0.0, 1.0, -0.5)   # hip_pitch, hip_roll, hip_yaw, knee_pitch, ankle_pitch per rad of crouch
 ANKLE_TRIM = -0.05                     # rad, ankle offset that balances the default pose
@@ -37,12 +41,6 @@ def record_crouch_log(seconds: float = 3.0, strength: float = 0.9, amplitude: fl
     Raises:
         ValueError: non-positive length or strength, or the robot fell (an env reset would cut the log).
     """
-    import torch
-
-    from legged_tendon.envs.registry import make_env
-    from legged_tendon.rl.play import eval_overrides
-    from legged_tendon.rl.rollout import record
-
     if not seconds > 0 or not strength > 0:
         raise ValueError(f"record_crouch_log: seconds and strength must be > 0, got {seconds}, {strength}")
     o = eval_overrides(1, nominal=True)
