@@ -92,7 +92,7 @@ def test_effect_warp_stage_matches_numpy_stage(params, device, rng, name):
     strength = rng.uniform(0.9, 1.1, (n, D))
     ch.set_env_params(theta=th, strength=strength)
     traj = _trajectory(rng, n)
-    rec = {k: np.zeros((T, n, D)) for k in ("tau_cmd", "tau_m_bound", "tau_m", "tau_j", "tau_j_meas", "enc")}
+    rec = {k: np.zeros((T, n, D)) for k in ("tau_cmd", "tau_m_bound", "tau_m", "tau_j", "tau_j_meas", "enc", "q_meas")}
     jf = wp.zeros((n, D), dtype=float, device=device)
     for t in range(T):
         ch.step(wp.array(traj["q"][t], device=device), wp.array(traj["qd"][t], device=device),
@@ -102,8 +102,9 @@ def test_effect_warp_stage_matches_numpy_stage(params, device, rng, name):
     assert np.abs(rec["tau_cmd"]).max() > 0.5 * peak.max()  # the commands reach the clip
     worst = {}
     for e in range(n):
+        # the workbench sees what a log holds: the joint encoders' reading
         inp = ChainInputs.build(spec, tau_cmd=rec["tau_cmd"][:, e], bound=rec["tau_m_bound"][:, e],
-                                q=traj["q"][:, e], qd=traj["qd"][:, e], dt=DT, elastic="stretch",
+                                q=rec["q_meas"][:, e], qd=traj["qd"][:, e], dt=DT, elastic="stretch",
                                 strength=strength[e], tau_prev0=np.zeros(D))
         sig, _ = run_chain(inp, [EffectInstance(eff, col, theta[e])])
         for k, want in (("tau_m", sig.tau_m[0]), ("tau_j_meas", sig.tau_j_meas[0]), ("enc", sig.enc[0])):

@@ -305,7 +305,8 @@ def chain_step(spec: ActuatorSpec, q: np.ndarray, qd: np.ndarray, actions: np.nd
         q, qd: (N, D) joint position (rad) and velocity (rad/s).
         actions: (N, D) policy actions (P: target offsets / action_scale; T: torques / action_scale).
         tau_prev: (N, D) applied motor torque of the previous step, N*m.
-        K: tendon stiffness per env (N,) or scalar, N/m (default: the file's); lam: (N, D) attenuation;
+        K: tendon stiffness per env (N,) or scalar, N/m (default: the file's); lam: (N, D) attenuation (the
+            direct model has no error model: ignored there, as the Warp chain does);
             eps: (N,) or scalar bound regulariser, rad/s; strength: (N, D) motor strength.
         m_meas: (N, D) measured motor positions (rad) instead of the simulated encoders.
 
@@ -315,7 +316,7 @@ def chain_step(spec: ActuatorSpec, q: np.ndarray, qd: np.ndarray, actions: np.nd
     n, D, L, M = q.shape[0], spec.D, spec.num_legs, spec.M
     A = spec.A
     Kv = _per_env(K, spec.K, (n,))
-    lamv = _per_env(lam, spec.lam, (n, D))
+    lamv = _per_env(lam, spec.lam, (n, D)) if spec.coupled_model else np.zeros((n, D))  # direct: no error model
     epsv = _per_env(eps, spec.eps, (n,))
     sv = _per_env(strength, spec.strength, (n, D))
     m_vel = spec.leg_apply(A.T, qd)
@@ -342,7 +343,7 @@ def chain_step(spec: ActuatorSpec, q: np.ndarray, qd: np.ndarray, actions: np.nd
     u = tb.clip_torque(tau_cmd, tau_m_bound)
     tau_m = u * sv * att
     tau_j = spec.leg_apply(A, tau_m)
-    return {"q_target": q_target, "tau_pd": tau_pd, "m_pos": m_pos, "m_vel": m_vel, "m_target": m_target,
+    return {"q_meas": np.array(q, dtype=np.float64), "q_target": q_target, "tau_pd": tau_pd, "m_pos": m_pos, "m_vel": m_vel, "m_target": m_target,
             "enc": m_pos - rigid, "e1": err["e1"], "e2": err["e2"], "dtau_e": err["dtau_e"], "dtau": err["dtau"],
             "tau_cmd": tau_cmd, "u": u, "tau_j_safe": tau_j_safe, "b_j_clip": b_j_clip, "tau_m_bound": tau_m_bound,
             "tau_m": tau_m, "tau_j": tau_j, "tau_j_meas": tau_j, "penalty": pen}

@@ -34,8 +34,8 @@ from legged_tendon.kernels.funcs import joint_bound, leg_row, motor_bound
 from legged_tendon.kernels.transmission import Transmission
 
 # per-sample buffers (N, D) the chain fills; names are the log channels' stems
-BUFFERS = ("q_target", "tau_pd", "m_pos", "m_vel", "m_target", "enc", "e1", "e2", "dtau_e", "dtau", "tau_cmd", "u",
-           "tau_j_safe", "b_j_clip", "tau_m_bound", "tau_m", "tau_j", "tau_j_meas")
+BUFFERS = ("q_meas", "q_target", "tau_pd", "m_pos", "m_vel", "m_target", "enc", "e1", "e2", "dtau_e", "dtau", "tau_cmd",
+           "u", "tau_j_safe", "b_j_clip", "tau_m_bound", "tau_m", "tau_j", "tau_j_meas")
 
 
 @wp.func
@@ -138,9 +138,11 @@ def chain_kernel(layout: dict[str, tuple[tuple[Any, int, int], ...]]):
         env, leg = wp.tid()
         M = ctx.M
         base = leg * M
-        # 1. encoders: motor velocity, tendon stretch of the previous torque, encoder effects
+        # 1. encoders: motor velocity, tendon stretch of the previous torque, encoder effects; the measured
+        #    encoder error is reported against the joint encoders' reading
         for i in range(M):
             c = base + i
+            ctx.q_meas[env, c] = ctx.q[env, c]
             ctx.w_m[env, c] = leg_row(a_T, leg, i, ctx.qd, env, M)
             ctx.enc[env, c] = compliance_wp(elastic, stage[i], K[env], ctx.K0, ctx.r_m[c]) * ctx.tau_prev[env, c]
         for e in range(wp.static(n_en)):
@@ -148,12 +150,13 @@ def chain_kernel(layout: dict[str, tuple[tuple[Any, int, int], ...]]):
                 wp.static(f_en[e])(ctx, env, leg, wp.static(c_en[e]), wp.static(s_en[e]))
         for i in range(M):
             c = base + i
-            rigid = leg_row(a_T, leg, i, ctx.q, env, M)
             if use_meas != 0:
                 m_pos[env, c] = m_meas[env, c]
-                ctx.enc[env, c] = m_meas[env, c] - rigid
             else:
-                m_pos[env, c] = rigid + ctx.enc[env, c]
+                m_pos[env, c] = leg_row(a_T, leg, i, ctx.q, env, M) + ctx.enc[env, c]
+        for i in range(M):
+            c = base + i
+            ctx.enc[env, c] = m_pos[env, c] - leg_row(a_T, leg, i, ctx.q_meas, env, M)
             a = actions[env, c]
             if not wp.isfinite(a):
                 a = 0.0
@@ -185,7 +188,7 @@ def chain_kernel(layout: dict[str, tuple[tuple[Any, int, int], ...]]):
             if wp.static(c_cmd[e]) // M == leg:
                 wp.static(f_cmd[e])(ctx, env, leg, wp.static(c_cmd[e]), wp.static(s_cmd[e]))
         # 3. error model (motor error from the previously applied torque: no algebraic loop)
-        error_stage(env, leg, M, a_invT, m_pos, m_target, ctx.q, ctx.tau_prev, lam, K[env], ctx.r_m, stage,
+        error_stage(env, leg, M, a_invT, m_pos, m_target, ctx.q_meas, ctx.tau_prev, lam, K[env], ctx.r_m, stage,
                     upstream, e1, e2, dtau_e, dtau)
         # 4. joint-space bounds
         for i in range(M):
@@ -352,7 +355,7 @@ class WarpChain:
         if self._ctx is None or self._ctx_key != key:
             b, tr, spec = self.buffers, self.transmission, self.spec
             c = ChainCtx()
-            c.q, c.qd, c.w_m, c.u = q, qd, b["m_vel"], b["u"]
+            c.q, c.q_meas, c.qd, c.w_m, c.u = q, b["q_meas"], qd, b["m_vel"], b["u"]
             c.tau_m, c.tau_prev, c.tau_j, c.tau_j_meas, c.enc = b["tau_m"], self.tau_prev, b["tau_j"], b["tau_j_meas"], b["enc"]
             c.theta, c.state, c.A = self.theta, self.state, tr.A
             c.k, c.r_m, c.peak_m, c.coupled = self.k, self.r_m, self.peak_m, self.coupled

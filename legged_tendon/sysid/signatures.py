@@ -287,3 +287,81 @@ def _backlash(view: ResidualView, joint: int) -> Evidence | None:
     return Evidence("event-locked jump (rad)", jump / 2, text,
                     {"kind": "event", "x": t_ms, "series": {"reversal - to +": eu, "reversal + to -": ed},
                      "xlabel": "time from velocity reversal (ms)", "ylabel": "mean encoder residual (rad)"})
+
+
+# ---------------------------------------------------------------------------------------- motor ripple and heat
+def harmonic_amplitudes(angle: np.ndarray, r: np.ndarray, max_n: int = 24) -> np.ndarray:
+    """Least-squares amplitude of r on (sin, cos)(n angle) for n = 1 .. max_n (a periodogram in the angle)."""
+    out = np.zeros(max_n)
+    for n in range(1, max_n + 1):
+        X = np.column_stack([np.sin(n * angle), np.cos(n * angle), np.ones_like(angle)])
+        coef = np.linalg.lstsq(X, r, rcond=None)[0]
+        out[n - 1] = float(np.hypot(coef[0], coef[1]))
+    return out
+
+
+@register_signature("cogging")
+def _cogging(view: ResidualView, joint: int) -> Evidence | None:
+    if not view.has("tau_m"):
+        return None
+    inp = view.inputs
+    leg, i = inp.leg_of(joint)
+    th = (inp.q[:, leg * inp.M:(leg + 1) * inp.M] @ inp.A[:, i])[view.mask]
+    r = view.r("tau_m", joint)
+    amp = harmonic_amplitudes(th, r)
+    n = int(np.argmax(amp)) + 1
+    text = (f"tau_m[{inp.joint_names[joint]}] residual is periodic in the motor angle: {n} per revolution, amplitude "
+            f"{amp[n - 1]:.3g} N*m (next largest harmonic {np.sort(amp)[-2]:.3g} N*m)")
+    return Evidence("harmonic amplitude (N*m)", float(amp[n - 1]), text,
+                    {"kind": "bars", "labels": [str(k) for k in range(1, amp.size + 1)], "y": amp,
+                     "ylabel": "residual amplitude per harmonic of the motor angle (N*m)"})
+
+
+@register_signature("thermal_derating")
+def _thermal_derating(view: ResidualView, joint: int) -> Evidence | None:
+    if not view.has("tau_m"):
+        return None
+    inp = view.inputs
+    u = view.signals.u[0, :, joint]
+    heat = np.cumsum(u**2) * inp.dt
+    r = view.r("tau_m", joint)
+    x = view.x(view.signals.u, joint)
+    h = heat[view.mask]
+    rel = -r * np.sign(x)
+    rho = corr(rel, h)
+    text = (f"the torque of motor {inp.joint_names[joint]} falls short of the command more as heat accumulates: "
+            f"corr(-r sign(u), integral u^2 dt) = {rho:+.2f} (derating gives a positive value)")
+    return Evidence("corr(-r sign(u), heat)", rho, text,
+                    {"kind": "binned", **binned(h, rel), "xlabel": "integral of u^2 dt ((N*m)^2 s)",
+                     "ylabel": "mean -residual sign(u) (N*m)"})
+
+
+@register_signature("joint_spring")
+def _joint_spring(view: ResidualView, joint: int) -> Evidence | None:
+    if not view.has("tau_j"):
+        return None
+    r = view.r("tau_j", joint)
+    q = view.x(view.inputs.q, joint)
+    slope = float(regress(r, [q, np.ones_like(q)])[0])
+    text = (f"tau_j[{view.inputs.joint_names[joint]}] residual is linear in the joint angle: {slope:+.3g} N*m/rad "
+            "(a passive spring gives a negative slope)")
+    return Evidence("slope dr/dq (N*m/rad)", slope, text,
+                    {"kind": "binned", **binned(q, r), "xlabel": "joint angle (rad)", "ylabel": "mean residual tau_j (N*m)"})
+
+
+@register_signature("joint_encoder_scale")
+def _joint_encoder_scale(view: ResidualView, joint: int) -> Evidence | None:
+    if not view.has("enc_err"):
+        return None
+    inp = view.inputs
+    leg, r_ = inp.leg_of(joint)
+    base = leg * inp.M
+    q = view.x(inp.q, joint)
+    motors = [m for m in range(inp.M) if inp.A[r_, m] != 0.0]
+    slopes = [float(regress(view.r("enc_err", base + m), [q, np.ones_like(q)])[0]) / inp.A[r_, m] for m in motors]
+    s = -float(np.mean(slopes))
+    names = [inp.joint_names[base + m] for m in motors]
+    text = (f"the encoder residuals of the motors on {inp.joint_names[joint]} ({', '.join(names)}) are linear in its "
+            f"angle in the ratio of the transmission: a joint-encoder scale error of {s:+.3g}")
+    return Evidence("scale error (1)", s, text,
+                    {"kind": "bars", "labels": names, "y": np.array(slopes), "ylabel": "slope / A entry (rad/rad)"})

@@ -8,7 +8,9 @@ and ``c.state``); it updates the signal of its stage in place:
     transmission     c.tau_j[env, col]       joint torque right after tau_j = A tau_m (N*m)
     joint            c.tau_j[env, col]       joint torque at the joint (friction)
     sensor           c.tau_j_meas[env, col]  joint-torque sensor reading (N*m)
-    encoder          c.enc[env, col]         motor-encoder error theta_m - A^T q (rad, motor side)
+    encoder          c.enc[env, col]         motor-encoder error theta_m - A^T q (rad, motor side), or
+                     c.q_meas[env, col]      the joint-encoder reading (the kernel then reports the
+                                             measured error theta_m - A^T q_meas)
 
 Shapes: (N, D) per-column signals (D = L * M, leg-major), theta (N, S, P), state (N, S, H).
 """
@@ -24,7 +26,8 @@ _SIGN_VELOCITY = wp.constant(float(SIGN_VELOCITY))
 
 @wp.struct
 class ChainCtx:
-    q: wp.array2d(dtype=float)           # joint position, rad
+    q: wp.array2d(dtype=float)           # joint position (the physics'), rad
+    q_meas: wp.array2d(dtype=float)      # joint-encoder reading, rad (= q unless a joint-sensor effect acts)
     qd: wp.array2d(dtype=float)          # joint velocity, rad/s
     w_m: wp.array2d(dtype=float)         # motor velocity A^T qd, rad/s
     u: wp.array2d(dtype=float)           # motor command being shaped, N*m

@@ -66,3 +66,27 @@ class Stribeck(Effect):
         qd = inputs.qd[None, :, joint]
         fc, df, vs, b = (theta[:, i][:, None] for i in range(4))
         sig.tau_j[:, :, joint] -= (fc + df * np.exp(-((qd / vs) ** 2))) * smooth_sign(qd) + b * qd
+
+
+@wp.func
+def joint_spring_wp(c: ChainCtx, env: int, leg: int, col: int, slot: int):
+    c.tau_j[env, col] = c.tau_j[env, col] - c.theta[env, slot, 0] * c.q[env, col]
+
+
+class JointSpring(Effect):
+    """Passive stiffness at a joint (cable harness, a tendon's parallel spring): tau_j' = tau_j - k_s q."""
+
+    name = "joint_spring"
+    title = "passive joint stiffness"
+    stages = ("joint",)
+    index = "joint"
+    params = (Param("k_s", "N*m/rad", -100.0, 100.0, 0.0, ((-15.0, -4.0), (4.0, 15.0)),
+                    doc="stiffness about the joint's zero angle"),)
+    channels = ("tau_j",)
+    description = ("Wiring, hoses or a parallel spring in the tendon path add a torque proportional to the joint "
+                   "angle: tau_j' = tau_j - k_s q (negative k_s: a destabilising spring, e.g. gravity on an "
+                   "unmodelled mass).")
+    warp = {"joint": joint_spring_wp}
+
+    def apply(self, stage, sig, theta, joint, inputs):
+        sig.tau_j[:, :, joint] -= theta[:, 0][:, None] * inputs.q[None, :, joint]

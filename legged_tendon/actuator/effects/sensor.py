@@ -29,3 +29,33 @@ class SensorOffsetScale(Effect):
     def apply(self, stage, sig, theta, joint, inputs):
         x = sig.tau_j_meas[:, :, joint]
         sig.tau_j_meas[:, :, joint] = (1.0 + theta[:, 0][:, None]) * x + theta[:, 1][:, None]
+
+
+@wp.func
+def joint_encoder_scale_wp(c: ChainCtx, env: int, leg: int, col: int, slot: int):
+    c.q_meas[env, col] = (1.0 + c.theta[env, slot, 0]) * c.q[env, col]
+
+
+class JointEncoderScale(Effect):
+    """Scale error of a joint encoder: it reads (1 + s) q. The motor encoders then disagree with it by
+    -s A^T q, which only a scale of the joint reading explains (a coupling error also changes the torques)."""
+
+    name = "joint_encoder_scale"
+    title = "joint-encoder scale error"
+    stages = ("encoder",)
+    index = "joint"
+    params = (Param("s", "1", -0.2, 0.2, 0.0, ((-0.05, -0.015), (0.015, 0.05)), doc="relative scale error"),)
+    channels = ("enc_err",)
+    description = ("The joint encoder (or its calibration) reads q_meas = (1 + s) q. Against the logged q_meas the "
+                   "motor encoders (right) show an error enc += -s/(1 + s) (A^T e_j) q_meas on every motor coupled to "
+                   "the joint; the simulator's controller reads q_meas in its error model.")
+    warp = {"encoder": joint_encoder_scale_wp}
+
+    def apply(self, stage, sig, theta, joint, inputs):
+        leg, r = inputs.leg_of(joint)
+        base = leg * inputs.M
+        f = (theta[:, 0] / (1.0 + theta[:, 0]))[:, None]
+        for m in range(inputs.M):
+            a = inputs.A[r, m]
+            if a != 0.0:
+                sig.enc[:, :, base + m] -= f * a * inputs.q[None, :, joint]

@@ -3,7 +3,7 @@
 The log is cut into windows of k samples. Window w starts at sample s_w = w k from the *measured*
 state (base pose and velocities, joint angles and velocities, and the chain's previous applied motor
 torque = the logged tau_m) and replays the logged commands through the same actuator chain the
-simulator uses (``kernels.chain.ActuatorChain``) and Newton's physics for k samples, predicting
+simulator uses (``actuator.warp_chain.WarpChain``, effects included) and Newton's physics for k samples, predicting
 samples s_w + 1 ... s_w + k; the next window restarts from the measurement at s_w + k. Every
 (window, candidate parameter set) pair is one Newton world, all of them in one batch of parallel
 worlds (GPU when present, CPU otherwise), so C candidates cost one replay of C x W worlds.

@@ -1,4 +1,4 @@
-"""The result of a multiple-shooting replay (``newton_backend``): predictions of every candidate,
+"""The result of a multiple-shooting replay (``sysid.newton.backend``): predictions of every candidate,
 per-window trajectories, costs, and the helpers that turn simulator states into output channels."""
 
 from __future__ import annotations
