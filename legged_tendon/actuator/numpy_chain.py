@@ -343,7 +343,7 @@ def chain_step(spec: ActuatorSpec, q: np.ndarray, qd: np.ndarray, actions: np.nd
     u = tb.clip_torque(tau_cmd, tau_m_bound)
     tau_m = u * sv * att
     tau_j = spec.leg_apply(A, tau_m)
-    return {"q_meas": np.array(q, dtype=np.float64), "q_target": q_target, "tau_pd": tau_pd, "m_pos": m_pos, "m_vel": m_vel, "m_target": m_target,
+    return {"q_meas": np.array(q, dtype=np.float64), "qd_meas": np.array(qd, dtype=np.float64), "q_target": q_target, "tau_pd": tau_pd, "m_pos": m_pos, "m_vel": m_vel, "m_target": m_target,
             "enc": m_pos - rigid, "e1": err["e1"], "e2": err["e2"], "dtau_e": err["dtau_e"], "dtau": err["dtau"],
             "tau_cmd": tau_cmd, "u": u, "tau_j_safe": tau_j_safe, "b_j_clip": b_j_clip, "tau_m_bound": tau_m_bound,
             "tau_m": tau_m, "tau_j": tau_j, "tau_j_meas": tau_j, "penalty": pen}

@@ -34,7 +34,7 @@ from legged_tendon.kernels.funcs import joint_bound, leg_row, motor_bound
 from legged_tendon.kernels.transmission import Transmission
 
 # per-sample buffers (N, D) the chain fills; names are the log channels' stems
-BUFFERS = ("q_meas", "q_target", "tau_pd", "m_pos", "m_vel", "m_target", "enc", "e1", "e2", "dtau_e", "dtau", "tau_cmd",
+BUFFERS = ("q_meas", "qd_meas", "q_target", "tau_pd", "m_pos", "m_vel", "m_target", "enc", "e1", "e2", "dtau_e", "dtau", "tau_cmd",
            "u", "tau_j_safe", "b_j_clip", "tau_m_bound", "tau_m", "tau_j", "tau_j_meas")
 
 
@@ -129,7 +129,8 @@ def chain_kernel(layout: dict[str, tuple[tuple[Any, int, int], ...]]):
         k: wp.array(dtype=float), p_limit: wp.array(dtype=float), peak: wp.array(dtype=float),
         w_max: wp.array(dtype=float), eps: wp.array(dtype=float), safe_mode: int, clip_mode: int,
         signed_delta: int, mapping: int, soft: float, strength: wp.array2d(dtype=float), apply_err: int,
-        q_target: wp.array2d(dtype=float), tau_pd: wp.array2d(dtype=float), m_pos: wp.array2d(dtype=float),
+        qd_meas: wp.array2d(dtype=float), q_target: wp.array2d(dtype=float), tau_pd: wp.array2d(dtype=float),
+        m_pos: wp.array2d(dtype=float),
         m_target: wp.array2d(dtype=float), e1: wp.array2d(dtype=float), e2: wp.array2d(dtype=float),
         dtau_e: wp.array2d(dtype=float), dtau: wp.array2d(dtype=float), tau_cmd: wp.array2d(dtype=float),
         tau_j_safe: wp.array2d(dtype=float), b_j_clip: wp.array2d(dtype=float), tau_m_bound: wp.array2d(dtype=float),
@@ -143,6 +144,7 @@ def chain_kernel(layout: dict[str, tuple[tuple[Any, int, int], ...]]):
         for i in range(M):
             c = base + i
             ctx.q_meas[env, c] = ctx.q[env, c]
+            qd_meas[env, c] = ctx.qd[env, c]
             ctx.w_m[env, c] = leg_row(a_T, leg, i, ctx.qd, env, M)
             ctx.enc[env, c] = compliance_wp(elastic, stage[i], K[env], ctx.K0, ctx.r_m[c]) * ctx.tau_prev[env, c]
         for e in range(wp.static(n_en)):
@@ -392,7 +394,7 @@ class WarpChain:
                     ELASTIC_IDS[spec.use.elastic], self.k, self.p_limit, self.peak, self.w_max, self.eps,
                     BOUND_MODE_IDS[spec.safe_mode], BOUND_MODE_IDS[spec.clip_mode], int(spec.signed_delta),
                     MAPPING_IDS[spec.mapping], float(spec.soft), self.strength, int(spec.apply_err)],
-            outputs=[b["q_target"], b["tau_pd"], b["m_pos"], b["m_target"], b["e1"], b["e2"], b["dtau_e"], b["dtau"],
+            outputs=[b["qd_meas"], b["q_target"], b["tau_pd"], b["m_pos"], b["m_target"], b["e1"], b["e2"], b["dtau_e"], b["dtau"],
                      b["tau_cmd"], b["tau_j_safe"], b["b_j_clip"], b["tau_m_bound"], fa, self.penalty],
             device=dev,
         )

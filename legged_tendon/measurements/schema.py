@@ -18,14 +18,19 @@ import math
 from dataclasses import dataclass
 from typing import Any, Literal
 
+from legged_tendon.assets.robot_params import JOINT_NAMES, LEG_NAMES
+
 SCHEMA_VERSION = 1
 EXTRA_PREFIX = "x_"
+# extra channels with a meaning the workbench knows
+REPLAY_INVALID = "x_replay_invalid"  # 1 where a sample must not be compared (a reset inside a rollout)
+CTRL_Q, CTRL_QD = "x_q_ctrl", "x_qd_ctrl"  # the joint state the controller read (a simulated rollout)
 META_KEY = "legged_tendon_meta"  # Parquet schema-metadata key / MCAP metadata-record name
 SIDECAR_SUFFIX = ".meta.json"  # CSV (and MCAP) metadata sidecar: "<file>.meta.json"
 
-# Joint order of the tendon biped: left leg then right, each in this order (Newton DOF order).
-LEG_JOINTS = ("hip_pitch", "hip_roll", "hip_yaw", "knee_pitch", "ankle_pitch")
-BIPED_JOINT_NAMES: tuple[str, ...] = tuple(f"{leg}_{j}" for leg in ("left", "right") for j in LEG_JOINTS)
+# Joint order of the tendon biped: left leg then right, each in the robot's joint order (Newton DOF order).
+LEG_JOINTS = JOINT_NAMES
+BIPED_JOINT_NAMES: tuple[str, ...] = tuple(f"{leg}_{j}" for leg in LEG_NAMES for j in LEG_JOINTS)
 
 DEFAULT_CONVENTIONS: dict[str, str] = {
     "quaternion": "xyzw",

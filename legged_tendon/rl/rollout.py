@@ -11,12 +11,16 @@ from typing import Callable
 import numpy as np
 import torch
 
-from legged_tendon.measurements import Log, make_meta
+from legged_tendon.measurements import CTRL_Q, CTRL_QD, REPLAY_INVALID, Log, make_meta
 
 # log channel -> how to read it from the env after a step
 _CHANNELS: dict[str, Callable] = {
     "q": lambda e: e.dof_pos,
     "qd": lambda e: e.dof_vel,
+    # the controller's view: the joint state the actuator chain read at the control step's last substep
+    # (the chain's motor channels below belong to it; the workbench replays rollouts with these)
+    CTRL_Q: lambda e: e.act["q_meas"],
+    CTRL_QD: lambda e: e.act["qd_meas"],
     "m_pos": lambda e: e.act["m_pos"],
     "m_vel": lambda e: e.act["m_vel"],
     "m_target": lambda e: e.act["m_target"],
@@ -54,10 +58,17 @@ class Rollout:
         return self.done.shape[0]
 
     def log(self, env_index: int, robot: str, joint_names: list[str], **meta) -> Log:
-        """The measurement Log of one env (time from 0 at the first recorded step)."""
+        """The measurement Log of one env (time from 0 at the first recorded step). The first sample and the
+        two samples at every reset (they mix two episodes, and the chain's memory restarts) are flagged in
+        ``x_replay_invalid``."""
         t = np.arange(self.num_steps) * self.dt
         ch = {"time": t}
         ch.update({k: np.asarray(v[:, env_index], dtype=np.float64) for k, v in self.channels.items()})
+        bad = np.zeros(self.num_steps)
+        bad[0] = 1.0
+        for k in np.flatnonzero(self.done[:, env_index]):
+            bad[k:k + 2] = 1.0
+        ch[REPLAY_INVALID] = bad
         return Log(ch, make_meta(robot, 1.0 / self.dt, joint_names, source="play", env_index=env_index, **meta))
 
 

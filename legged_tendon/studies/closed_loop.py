@@ -55,7 +55,7 @@ from legged_tendon.envs.base.config import resolve
 from legged_tendon.envs.base.setup import RobotSetup
 from legged_tendon.envs.registry import get_task
 from legged_tendon.kernels.transmission_ref import motor_to_joint_pos
-from legged_tendon.measurements import Log, make_meta, write_log
+from legged_tendon.measurements import CTRL_Q, CTRL_QD, REPLAY_INVALID, Log, make_meta, write_log
 from legged_tendon.rl.play import eval_overrides, evaluate
 from legged_tendon.rl.rollout import Rollout
 from legged_tendon.rl.runs import find_checkpoint
@@ -67,7 +67,7 @@ from legged_tendon.sysid.replay import ActuatorBackend
 from legged_tendon.sysid.sensors import NoiseDraws, SensorConfig, measure
 from legged_tendon.sysid.workflow import LoopResult, run_loop, trusted_instances
 
-INVALID = "x_replay_invalid"
+INVALID = REPLAY_INVALID
 # channels copied from the rollout unchanged (commands, the controller's own numbers, base states)
 PASS_THROUGH = ("m_target", "q_target", "tau_cmd", "tau_j_safe", "tau_m_bound", "actions", "base_pos", "base_quat",
                 "base_lin_vel", "base_ang_vel", "foot_force", "contact", "x_foot_z")
@@ -112,8 +112,9 @@ def plant_log(rollout: Rollout, params: ActuatorParams, joint_names: Sequence[st
     segs = []
     for e in ids:
         g = lambda k, e=e: np.asarray(c[k][:, e], dtype=np.float64)
-        qd = motor_to_joint_pos(g("m_vel"), A, L)
-        q = g("q") - physics_dt * g("qd")
+        # the state the chain read (recorded by rl.rollout; older rollouts: reconstructed from the state after)
+        qd = g(CTRL_QD) if CTRL_QD in c else motor_to_joint_pos(g("m_vel"), A, L)
+        q = g(CTRL_Q) if CTRL_Q in c else g("q") - physics_dt * g("qd")
         ch = {"q": q, "qd": qd, "m_pos": g("m_pos"), "m_vel": g("m_vel"), "tau_m": g("tau_m"), "tau_j": g("tau_j")}
         if sensors is not None:
             meas = measure(sensors, dt, q, ch["m_pos"], ch["tau_m"], ch["tau_j"], peak, NoiseDraws.draw(rng, (T, D)),
@@ -141,13 +142,10 @@ def replay_data(log: Log, params: ActuatorParams) -> ReplayData:
     convention, samples flagged in ``x_replay_invalid`` left out, and the logged controller bound
     (``tau_m_bound``) used for the clip instead of the recomputed one."""
     data = prepare(log, params, ReplayConfig(velocity="logged"))
-    valid = data.valid.copy()
-    if INVALID in log:
-        valid &= log[INVALID][:, 0] < 0.5
     inputs = data.inputs
     if "tau_m_bound" in log:
         inputs = inputs.with_signals(bound=np.ascontiguousarray(log["tau_m_bound"]))
-    return replace(data, inputs=inputs, valid=valid, train=data.train & valid, held=data.held & valid)
+    return replace(data, inputs=inputs)
 
 
 # ---------------------------------------------------------------------------------------- (b) identify

@@ -1,9 +1,12 @@
 """Command line of the workbench (``legged_tendon/scripts/workbench.py``): subcommands
 
     generate   write a log from the model + hidden effect(s) + sensor pipeline
-    compare    fit % of the model on a log (per channel; --per-joint)
+    compare    fit % of the model on a log (per channel; --per-joint; --backend newton: the whole robot)
+    analyse    what the residuals depend on (no effect library needed)
     diagnose   ranked missing-effect candidates with evidence and the residual alarm
     refit      add one effect (--effect, --joint), fit it, print estimates; --export a fitted copy
+    identify   the loop (diagnose -> add -> refit -> accept) until nothing is missing, with a verdict
+    export     identify, then write the accepted effects into a copy of the actuator file (+ DR ranges)
     report     the whole loop as an HTML report (progress on stderr)
     coverage   validation on generated data: interval coverage over seeds for one effect
 
@@ -67,11 +70,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     def common(p: argparse.ArgumentParser, log: bool = True) -> None:
         if log:
-            p.add_argument("--log", required=True, help="measurement log (.npz .csv .h5 .parquet)")
+            p.add_argument("--log", required=True, help="measurement log (.npz .csv .h5 .parquet .mcap)")
+            p.add_argument("--topic-map", default=None,
+                           help="MCAP logs: JSON/TOML file channel -> topic/field (+ joint_names), see docs/log_schema.md")
         p.add_argument("--robot", default="tendon_biped", help="robot folder under resources/robots")
         p.add_argument("--params", default=None, help="actuator parameter file (default: the robot's actuators.toml)")
-        p.add_argument("--velocity", choices=("offline", "logged"), default="offline",
-                       help="joint states the effects see: offline Savitzky-Golay estimate or as logged")
+        p.add_argument("--velocity", choices=("offline", "logged"), default=None,
+                       help="joint states the effects see: offline Savitzky-Golay estimate or as logged (default: "
+                            "logged for a simulated rollout, else offline)")
         p.add_argument("--elastic", choices=("none", "residual", "stretch"), default=None,
                        help="encoder convention (default: the log's conventions.tendon_stretch, else none)")
         p.add_argument("--sensor-delay", type=float, default=None,
@@ -94,6 +100,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     c = sub.add_parser("compare", help="fit %% of the model on a log")
     common(c)
+    c.add_argument("--backend", choices=("actuator", "newton"), default="actuator",
+                   help="actuator: the actuator-domain replay (default); newton: the whole robot by k-step "
+                        "multiple shooting (its own options: workbench.py compare --backend newton --help)")
     c.add_argument("--per-joint", action="store_true", help="also list every joint")
     c.add_argument("--json", default=None, help="also write the fit table as JSON")
 
@@ -109,11 +118,33 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--export", default=None, help="write the fitted parameters into this copy of actuators.toml")
     r.add_argument("--overwrite", action="store_true")
 
+    a = sub.add_parser("analyse", help="what the residuals depend on (no effect library needed)")
+    common(a)
+    a.add_argument("--min-share", type=float, default=0.10, help="held-out share a regressor must explain")
+    a.add_argument("--top", type=int, default=10)
+
+    def loop_args(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--max-effects", type=int, default=None,
+                       help="most rounds of the loop (default: until nothing is significant)")
+        p.add_argument("--alpha", type=float, default=0.01, help="family-wise error rate (Holm)")
+        p.add_argument("--strategy", choices=("single", "grouped"), default="single",
+                       help="single: one (effect, joint) per round; grouped: one effect on every significant joint")
+
+    i = sub.add_parser("identify", help="the loop until nothing is missing, with a verdict")
+    common(i)
+    loop_args(i)
+    i.add_argument("--json", default=None, help="also write the verdict, ladder and estimates as JSON")
+
+    e = sub.add_parser("export", help="identify, then write the accepted effects into a copy of the actuator file")
+    common(e)
+    loop_args(e)
+    e.add_argument("--out", required=True, help="the fitted actuator file to write (e.g. actuators_fitted.toml)")
+    e.add_argument("--overwrite", action="store_true")
+
     p = sub.add_parser("report", help="compare -> diagnose -> add -> refit -> HTML report")
     common(p)
     p.add_argument("--out", required=True, help="output folder (index.html + PNGs)")
-    p.add_argument("--max-effects", type=int, default=3)
-    p.add_argument("--alpha", type=float, default=0.01)
+    loop_args(p)
     p.add_argument("--overwrite", action="store_true", help="reuse a non-empty output folder")
 
     v = sub.add_parser("coverage", help="interval coverage over seeds on generated data")
@@ -137,7 +168,7 @@ def _model(args):
     from legged_tendon.sysid.replay import ActuatorBackend
     from legged_tendon.sysid.report import load_params, read_replay_log
 
-    log = read_replay_log(args.log)
+    log = read_replay_log(args.log, args.topic_map)
     params = load_params(args.robot, args.params)
     base = effects_from_params(params, log.joint_names)
     return log, params, ActuatorBackend(params, base, _replay_config(args)).model(log, source=args.log)
@@ -214,16 +245,102 @@ def cmd_refit(args) -> int:
     return 0
 
 
+def _check_loop_args(args) -> str | None:
+    if args.max_effects is not None and args.max_effects < 1:
+        return f"--max-effects must be >= 1, got {args.max_effects}"
+    if not 0 < args.alpha < 1:
+        return f"--alpha must be in (0, 1), got {args.alpha}"
+    return None
+
+
+def _loop(args):
+    from legged_tendon.sysid.workflow import run_loop
+
+    log, params, model = _model(args)
+    for w in model.data.warnings:
+        _progress(f"warning: {w}")
+    res = run_loop(model, strategy=args.strategy, max_rounds=args.max_effects, alpha=args.alpha, progress=_progress)
+    return log, params, res
+
+
+def _print_loop(res) -> None:
+    for st in res.ladder[1:]:
+        print(f"  {'accepted' if st.accepted else 'rejected'} {st.label[2:]}: held-out RSS -> {st.rss_held:.4g}"
+              + (f" ({st.note})" if st.note else ""))
+    if res.fit is not None:
+        print(res.fit.format_text())
+    print(f"{res.rounds} round(s) ({res.stop_reason}; limit {res.max_rounds or 'none: until nothing is significant'}), "
+          f"{res.wall_s:.1f} s")
+    print(f"verdict: {res.verdict.status}: {res.verdict.text}")
+
+
+def cmd_analyse(args) -> int:
+    from legged_tendon.sysid.residual_analysis import analyse
+
+    if not 0 < args.min_share < 1:
+        return _err(f"--min-share must be in (0, 1), got {args.min_share}")
+    _, _, model = _model(args)
+    for w in model.data.warnings:
+        _progress(f"warning: {w}")
+    print(analyse(model, min_share=args.min_share).format_text(args.top))
+    return 0
+
+
+def cmd_identify(args) -> int:
+    if msg := _check_loop_args(args):
+        return _err(msg)
+    _, _, res = _loop(args)
+    _print_loop(res)
+    if args.json:
+        v = res.verdict
+        doc = {"verdict": {"status": v.status, "text": v.text, "unexplained": [f.text for f in v.unexplained],
+                           "ambiguities": [a.text for a in v.ambiguities], "unidentified": list(v.unidentified)},
+               "rounds": res.rounds, "stop_reason": res.stop_reason,
+               "ladder": [{"label": s.label, "accepted": s.accepted, "rss_held": s.rss_held, "note": s.note}
+                          for s in res.ladder],
+               "estimates": [] if res.fit is None else [
+                   {"label": e.label, "param": e.param, "unit": e.unit, "value": e.value, "ci": list(e.ci)}
+                   for e in res.fit.estimates]}
+        Path(args.json).write_text(json.dumps(doc, indent=1, default=float))
+    return 0
+
+
+def cmd_export(args) -> int:
+    from legged_tendon.sysid.export import dr_ranges, export_params, report_id, write_dr_ranges
+    from legged_tendon.sysid.workflow import trusted_instances
+
+    if msg := _check_loop_args(args):
+        return _err(msg)
+    out = Path(args.out)
+    if out.exists() and not args.overwrite:
+        return _err(f"--out: {out} exists (pass --overwrite to replace it)")
+    log, params, res = _loop(args)
+    _print_loop(res)
+    trusted, notes = trusted_instances(res.fit, log.joint_names)
+    for n in notes:
+        print(f"note: {n}")
+    rid = report_id()
+    est = [] if res.fit is None else [e for e in res.fit.estimates
+                                      if any(e.label == i.label(log.joint_names) for i in trusted)]
+    path, _ = export_params(params, trusted, est, log.joint_names, out, rid=rid, overwrite=args.overwrite)
+    dr = write_dr_ranges(dr_ranges(est), out.with_name(out.stem + "_dr_ranges.toml"), rid) if est else None
+    print(f"wrote {path} ({len(trusted)} effect(s))" + (f" and {dr}" if dr else "")
+          + f"; train on it: python legged_tendon/scripts/train.py --task biped_jump --actuators {path}")
+    return 0
+
+
 def cmd_report(args) -> int:
     from legged_tendon.sysid.report import run_report
 
-    if args.max_effects < 1:
-        return _err(f"--max-effects must be >= 1, got {args.max_effects}")
+    if msg := _check_loop_args(args):
+        return _err(msg)
     res = run_report(args.log, args.robot, args.out, params_path=args.params, config=_replay_config(args),
-                     max_effects=args.max_effects, alpha=args.alpha, progress=_progress, overwrite=args.overwrite)
+                     max_effects=args.max_effects, alpha=args.alpha, progress=_progress, overwrite=args.overwrite,
+                     strategy=args.strategy, topic_map=args.topic_map)
     acc = [s.label for s in res.loop.accepted[1:]]
     print(f"report: {res.index} ({res.seconds:.1f} s); added: {', '.join(acc) if acc else 'nothing'}; "
-          f"stop: {res.loop.stop_reason}")
+          f"{res.loop.rounds} round(s), stop: {res.loop.stop_reason}")
+    print(f"verdict: {res.loop.verdict.status}: {res.loop.verdict.text}")
     return 0
 
 
@@ -249,8 +366,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
     try:
-        return {"generate": cmd_generate, "compare": cmd_compare, "diagnose": cmd_diagnose, "refit": cmd_refit,
-                "report": cmd_report, "coverage": cmd_coverage}[args.cmd](args)
+        return {"generate": cmd_generate, "compare": cmd_compare, "analyse": cmd_analyse, "diagnose": cmd_diagnose,
+                "refit": cmd_refit, "identify": cmd_identify, "export": cmd_export, "report": cmd_report,
+                "coverage": cmd_coverage}[args.cmd](args)
     except (LogError, EffectError, ActuatorParamsError, RobotParamsError, ExportError, FileNotFoundError,
             FileExistsError, ValueError) as exc:
         return _err(str(exc))

@@ -61,7 +61,9 @@ class CompareResult:
             rms = f"{he['rms']:10.3g}" if he else f"{'-':>10s}"
             lines.append(f"{ch:9s} {j:22s} {ph:9s} {f(tr, 'fit')} {f(he, 'fit')} {rms} {unit}")
         for c in self.checks:
-            lines.append(f"check {c['name']}: fit {c['fit']:.2f} % (recomputed from the logged states vs logged)")
+            fit = f"fit {c['fit']:.2f} %" if np.isfinite(c["fit"]) else "fit undefined (the logged values are constant)"
+            lines.append(f"check {c['name']}: {fit}, max |diff| {c['max_abs_diff']:.3g} (recomputed from the logged "
+                         "states vs logged)")
         return "\n".join(lines)
 
 

@@ -13,6 +13,12 @@
 * **Split.** Blocks of ``block_s`` seconds; every ``round(1 / holdout_fraction)``-th block is held out.
 * **Derived channel.** enc_err = m_pos - A^T q (rad, motor side): what the motor encoders read beyond
   the rigid transmission (tendon stretch, slack, backlash, coupling error).
+* **Simulated rollouts** (``play.py``, ``rl.rollout``) are measurements too: they carry the joint state
+  the controller read (``x_q_ctrl``, ``x_qd_ctrl``), which the replay then uses (exact, noise-free: the
+  logged velocity is kept), and the replay clips with the logged bound (the controller's own).
+  Samples flagged in ``x_replay_invalid`` (the first one, resets) are left out.
+* **Unit plausibility.** A joint or motor angle that looks like degrees, or a torque off by a gear
+  ratio, gives a warning in ``ReplayData.warnings`` (the command line prints them).
 """
 
 from __future__ import annotations
@@ -25,7 +31,7 @@ from scipy.signal import savgol_filter
 from legged_tendon.actuator.numpy_chain import ELASTIC, OUTPUTS, ChainInputs, controller_bound, workbench_spec
 from legged_tendon.assets.actuator_params import ActuatorParams
 from legged_tendon.kernels.transmission_ref import joint_to_motor_pos
-from legged_tendon.measurements import Log, LogError, validate_log
+from legged_tendon.measurements import CTRL_Q, CTRL_QD, REPLAY_INVALID, Log, LogError, validate_log
 from legged_tendon.sysid.metrics import robust_sigma
 from legged_tendon.sysid.phases import phase_labels
 
@@ -39,7 +45,8 @@ class ReplayConfig:
     """How a log is replayed through the actuator chain.
 
     Attributes:
-        velocity: "logged" or "offline" (see module doc).
+        velocity: "logged" or "offline" (see module doc); None: "logged" for a simulated rollout in the
+            controller's view, else "offline".
         elastic: encoder convention "none" | "residual" | "stretch"; None = the log's
             ``conventions["tendon_stretch"]``, else "none" (theta_m = A^T q, the schema's convention).
         sensor_delay: s; None = the log's ``sensor_pipeline.delay_s``, else 0.
@@ -50,7 +57,7 @@ class ReplayConfig:
         channels: output channels to use when present (subset of tau_m, tau_j, enc_err).
     """
 
-    velocity: str = "offline"
+    velocity: str | None = None
     elastic: str | None = None
     sensor_delay: float | None = None
     clip_mode: str | None = None
@@ -60,7 +67,7 @@ class ReplayConfig:
     channels: tuple[str, ...] = OUTPUTS
 
     def __post_init__(self) -> None:
-        if self.velocity not in VELOCITY:
+        if self.velocity is not None and self.velocity not in VELOCITY:
             raise ValueError(f"velocity: expected one of {VELOCITY}, got {self.velocity!r}")
         if self.elastic is not None and self.elastic not in ELASTIC:
             raise ValueError(f"elastic: expected one of {ELASTIC}, got {self.elastic!r}")
@@ -108,6 +115,7 @@ class ReplayData:
     q_meas: np.ndarray | None = None
     qd_meas: np.ndarray | None = None
     sigma: dict[str, np.ndarray] = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -179,6 +187,14 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
     L = D // M
     A = params.torque_map()
     raw = {k: log[k] for k in ("q", "qd", "m_pos", "tau_cmd")}
+    view = CTRL_Q in log and CTRL_QD in log  # a simulated rollout: the controller's own view is in the log
+    if view:
+        raw["q"], raw["qd"] = log[CTRL_Q], log[CTRL_QD]
+        if config.velocity is None:
+            config = replace(config, velocity="logged")
+    elif config.velocity is None:
+        config = replace(config, velocity="offline")
+    warnings = unit_warnings(log, params, raw)
     tau_m_raw = log["tau_m"] if "tau_m" in log else np.clip(raw["tau_cmd"], -params.peak_torque.max(),
                                                              params.peak_torque.max())
     tau_prev = np.vstack([tau_m_raw[:1], tau_m_raw[:-1]])
@@ -187,7 +203,8 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
     q_meas = _shift_back(raw["q"], n)
     qd_meas = _shift_back(raw["qd"], n)
     q, qd = state_estimate(q_meas, qd_meas, dt, config)
-    inputs = ChainInputs.build(spec, tau_cmd=raw["tau_cmd"], bound=bound["tau_m_bound"], q=q, qd=qd, dt=dt,
+    clip = log["tau_m_bound"] if view and "tau_m_bound" in log else bound["tau_m_bound"]
+    inputs = ChainInputs.build(spec, tau_cmd=raw["tau_cmd"], bound=clip, q=q, qd=qd, dt=dt,
                                joint_names=log.joint_names, elastic=elastic)
     measured: dict[str, np.ndarray] = {}
     for c in outs:
@@ -201,6 +218,8 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
     valid[0] = False
     if n:
         valid[T - n:] = False
+    if REPLAY_INVALID in log:
+        valid &= log[REPLAY_INVALID][:, 0] < 0.5
     t = log.time - log.time[0]
     period = max(2, round(1.0 / config.holdout_fraction))
     block = np.floor(t / config.block_s).astype(np.int64)
@@ -215,7 +234,48 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
     return ReplayData(log=log, params=params, config=config, inputs=inputs, measured=measured, valid=valid,
                       train=train, held=held, phases=phases,
                       bound={"tau_m_bound": bound["tau_m_bound"], "tau_j_safe": bound["tau_j_safe"]},
-                      delay_samples=n, q_meas=q_meas, qd_meas=qd_meas)
+                      delay_samples=n, q_meas=q_meas, qd_meas=qd_meas, warnings=tuple(warnings))
+
+
+DEG = 180.0 / np.pi
+
+
+def unit_warnings(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray]) -> list[str]:
+    """One sentence per channel whose numbers do not fit SI units or the robot's transmission."""
+    out = []
+    src = str(log.meta.get("source", "log"))
+    q = raw["q"]
+    if np.nanmax(np.abs(q)) > 2.5 * np.pi:
+        out.append(f"{src}: joint angles reach {np.nanmax(np.abs(q)):.3g} 'rad': logged in degrees? (the schema is rad)")
+    D = q.shape[1]
+    L = D // params.joints_per_leg
+    A = params.torque_map()
+    rigid = joint_to_motor_pos(q, A, L)
+    m = raw["m_pos"]
+    for j in range(D):
+        x, y = rigid[:, j] - rigid[:, j].mean(), m[:, j] - m[:, j].mean()
+        if x @ x > 0 and np.std(x) > 1e-3:
+            slope = float(x @ y / (x @ x))
+            if abs(slope - DEG) < 0.1 * DEG or abs(slope - 1.0 / DEG) < 0.1 / DEG:
+                out.append(f"{src}: m_pos of {log.joint_names[j]} is {slope:.4g} x A^T q (1 expected): motor angle in "
+                           "degrees (or radians where degrees were meant)?")
+            elif abs(slope - 1.0) > 0.3 and np.std(y) > 1e-3:
+                out.append(f"{src}: m_pos of {log.joint_names[j]} is {slope:.3g} x A^T q (1 expected): another gear "
+                           "ratio or coupling than the parameter file's, or a motor-side encoder offset drift?")
+    if "tau_m" in log and "tau_j" in log:
+        tm, tj = log["tau_m"], log["tau_j"]
+        pred = np.einsum("ij,tlj->tli", A, tm.reshape(-1, L, params.joints_per_leg)).reshape(tm.shape)
+        k = np.tile(params.k, L)
+        for j in range(D):
+            x, y = pred[:, j], tj[:, j]
+            if np.std(x) > 1e-3 and np.std(y) > 1e-3:
+                ratio = float(x @ y / (x @ x))
+                for fac, what in ((1.0 / k[j], "tau_j looks like a motor-side torque"),
+                                  (k[j], "tau_m looks like a joint-side torque")):
+                    if k[j] != 1.0 and abs(ratio - fac) < 0.15 * fac:
+                        out.append(f"{src}: tau_j of {log.joint_names[j]} is {ratio:.3g} x (A tau_m) (1 expected, gear "
+                                   f"ratio {k[j]:g}): {what}?")
+    return out
 
 
 def state_estimate(q_meas: np.ndarray, qd_meas: np.ndarray, dt: float, config: ReplayConfig

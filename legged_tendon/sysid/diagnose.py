@@ -24,7 +24,10 @@ For every registered effect and every column it applies to:
    at reversals, residual-command cross-correlation, (omega, tau) plane ...) and its plot.
 6. **Alarm** ("something is still missing"): Ljung-Box whiteness per column and the largest
    residual-input cross-correlation (inputs: command, q, qd, sign(qd), motor velocity of the same
-   joint), Holm-corrected over columns.
+   joint), Holm-corrected over columns. Both are computed after prewhitening with an AR(2) noise model
+   fitted to the column's residual (residual and inputs through the same filter): real sensors'
+   noise is coloured, so a correct model's residual is coloured but its innovations are white and
+   uncorrelated with the inputs, while a missing effect stays correlated with them.
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ from scipy.optimize import least_squares, lsq_linear
 
 from legged_tendon.actuator.effects import Effect, EffectInstance, effect_names, get_effect
 from legged_tendon.sysid.evidence import ResidualView
-from legged_tendon.sysid.metrics import holm, holm_adjusted, ljung_box, max_cross_correlation
+from legged_tendon.sysid.metrics import ar_fit, holm, holm_adjusted, ljung_box, max_cross_correlation, prewhiten
 from legged_tendon.sysid.model import Model, Objective, usable_columns
 from legged_tendon.sysid.problem import FD_STEP as FD
 from legged_tendon.sysid.problem import Problem
@@ -204,7 +207,8 @@ def score_test(prob: Problem, effect: Effect) -> tuple[float, int, int, np.ndarr
             p = effect.params[i]
             lo = max(p.lower, min(g[0] for g in p.gen) * 0.5)
             hi = min(p.upper, max(g[1] for g in p.gen) * 1.5)
-            grids.append(np.geomspace(max(lo, 1e-9), hi, NUISANCE_GRID) if lo > 0 else np.linspace(lo, hi, NUISANCE_GRID))
+            g = np.geomspace(max(lo, 1e-9), hi, NUISANCE_GRID) if lo > 0 else np.linspace(lo, hi, NUISANCE_GRID)
+            grids.append(np.clip(g, p.lower, p.upper))
         mesh = np.array(np.meshgrid(*grids, indexing="ij")).reshape(len(nuis), -1).T
     else:
         mesh = np.zeros((1, 0))
@@ -256,7 +260,7 @@ def profile_test(prob: Problem, effect: Effect) -> tuple[float, int, int, np.nda
     p = effect.params[i]
     far = p.lower if abs(p.lower - p.null) > abs(p.upper - p.null) else p.upper
     frac = np.geomspace(2e-3, 1.0, PROFILE_GRID)
-    vals = p.null + (far - p.null) * frac
+    vals = np.clip(p.null + (far - p.null) * frac, p.lower, p.upper)  # float rounding never leaves the bounds
     X = np.repeat(prob.to_x(effect.null())[None, :], PROFILE_GRID, axis=0)
     X[:, i] = (vals - prob.null[i]) / prob.scale[i]
     r0 = prob.fun(prob.to_x(effect.null()))
@@ -367,11 +371,14 @@ def residual_alarms(model: Model, alpha: float = 0.01, lags: int = 20, maxlag: i
     n = int(m.sum())
     out = []
     for c, j in usable_columns(data):
-        r = res[c][m, j]
+        a = ar_fit(res[c][m, j])
+        r = prewhiten(res[c][m, j], a)
+        n = r.shape[0]
         q, p_lb = ljung_box(r, lags)
         best = (0.0, "", 0)
         for name, u in (("tau_cmd", inp.tau_cmd[m, j]), ("q", inp.q[m, j]), ("qd", inp.qd[m, j]),
                         ("sign(qd)", np.sign(inp.qd[m, j])), ("w_m", inp.w_m[m, j])):
+            u = prewhiten(u, a)
             if np.std(u) == 0:
                 continue
             rho, lag = max_cross_correlation(r, u, maxlag)

@@ -61,6 +61,34 @@ def ljung_box(r: np.ndarray, lags: int = 20) -> tuple[float, float]:
     return q, float(stats.chi2.sf(q, lags))
 
 
+NOISE_AR_ORDER = 2  # sensor noise of real robots is coloured (filters, ADC); an AR(2) model covers that
+
+
+def ar_fit(r: np.ndarray, order: int = NOISE_AR_ORDER) -> np.ndarray:
+    """Least-squares AR(order) coefficients a of r[t] = sum_k a_k r[t-k] + e[t] (r centred)."""
+    x = np.asarray(r, dtype=np.float64) - float(np.mean(r))
+    n = x.shape[0]
+    if n <= 4 * order + 2 or order < 1:
+        return np.zeros(max(order, 0))
+    X = np.column_stack([x[order - k - 1: n - k - 1] for k in range(order)])
+    a = np.linalg.lstsq(X, x[order:], rcond=None)[0]
+    if np.any(np.abs(np.roots(np.r_[1.0, -a])) >= 0.99):  # keep the filter stable
+        return np.zeros(order)
+    return a
+
+
+def prewhiten(x: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """Innovations x[t] - sum_k a_k x[t-k] (the first len(a) samples dropped)."""
+    x = np.asarray(x, dtype=np.float64)
+    p = len(a)
+    if p == 0:
+        return x.copy()
+    out = x[p:].copy()
+    for k in range(p):
+        out -= a[k] * x[p - k - 1: x.shape[0] - k - 1]
+    return out
+
+
 def max_cross_correlation(r: np.ndarray, u: np.ndarray, maxlag: int) -> tuple[float, int]:
     """Largest |corr(r[t], u[t - k])| over k in [-maxlag, maxlag] and its lag."""
 

@@ -154,7 +154,28 @@ def waterfall(ladder: list[LadderStep], path: Path) -> Path:
     labels = [s.label.replace("+ ", "+") for s in steps] + ["final"]
     ax.set_xticks(range(len(labels)))
     ax.set_xticklabels(labels, fontsize=7, rotation=15)
-    ax.set_ylim(0, 1.12 * max(vals))
-    ax.set_ylabel("held-out RMS residual (noise units)")
+    # log scale: a first effect that removes most of the error does not hide the next ones
+    lo = min(min(vals), 1.0)
+    ax.set_yscale("log")
+    ax.set_ylim(0.7 * lo, 1.5 * max(vals))
+    ax.set_ylabel("held-out RMS residual (noise units, log scale)")
     ax.legend(fontsize=7)
     return _save(fig, path)
+
+
+def evidence_curve(finding, path: Path) -> Path:
+    """A residual-analysis finding: the residual's binned mean against the regressor it depends on."""
+    plt = _plt()
+    p = finding.plot
+    fig, ax = plt.subplots(figsize=(5.2, 3.3))
+    ax.plot(p["x"], p["y"], "o-", ms=3, lw=0.8)
+    ax.axhline(0, color="0.6", lw=0.6)
+    ax.set_xlabel(p.get("xlabel", finding.regressor) if finding.key not in ("motor_angle", "joint_angle_harmonic")
+                  else f"phase of {finding.detail} in {finding.regressor} (rad)", fontsize=8)
+    ax.set_ylabel(p.get("ylabel", "mean residual"), fontsize=8)
+    ax.set_title(f"{finding.channel}[{finding.joint}]: {100 * finding.explained:.0f} % of the held-out residual",
+                 fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)

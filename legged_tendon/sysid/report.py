@@ -11,6 +11,7 @@ from __future__ import annotations
 import html
 import json
 import time
+import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,14 +21,14 @@ import numpy as np
 from legged_tendon.actuator.spec import effects_from_params
 from legged_tendon.assets.actuator_params import ActuatorParams, load_actuator_params
 from legged_tendon.assets.robot_params import robot_dir
-from legged_tendon.measurements import Log, read_log
+from legged_tendon.measurements import Log, LogError, read_log, validate_log
 from legged_tendon.sysid import plots
 from legged_tendon.sysid.compare import CompareResult
 from legged_tendon.sysid.data import REQUIRED, ReplayConfig
 from legged_tendon.sysid.diagnose import Diagnosis
 from legged_tendon.sysid.export import dr_ranges, export_params, report_id, write_dr_ranges
 from legged_tendon.sysid.replay import ActuatorBackend
-from legged_tendon.sysid.workflow import LoopResult, run_loop
+from legged_tendon.sysid.workflow import LoopResult, run_loop, trusted_instances
 
 CSS = """body{font-family:sans-serif;max-width:1000px;margin:2em auto;color:#222;font-size:14px}
 table{border-collapse:collapse;margin:.6em 0}td,th{border:1px solid #ccc;padding:2px 7px;font-size:12px;text-align:right}
@@ -55,9 +56,43 @@ def load_params(robot: str, params_path: str | Path | None) -> ActuatorParams:
     return load_actuator_params(path)
 
 
-def read_replay_log(path: str | Path) -> Log:
-    """Read a log for the actuator-domain replay (LogError with a one-line reason)."""
-    return read_log(path, required=list(REQUIRED))
+def load_topic_map(path: str | Path) -> tuple[dict, list[str] | None]:
+    """(topic map, joint names or None) from a JSON or TOML file: ``{"channels": {<channel>: {"topic", "field",
+    ...}}, "joint_names": [...]}`` (see ``measurements.io_mcap``); a file without "channels" is the topic map
+    itself. LogError names the file and the problem."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+        doc = tomllib.loads(text) if p.suffix == ".toml" else json.loads(text)
+    except FileNotFoundError:
+        raise LogError(f"{p}: topic map not found") from None
+    except (ValueError, tomllib.TOMLDecodeError) as exc:
+        raise LogError(f"{p}: not a valid {'TOML' if p.suffix == '.toml' else 'JSON'} topic map ({exc})") from None
+    if not isinstance(doc, dict):
+        raise LogError(f"{p}: a topic map is a table of channels")
+    channels = doc.get("channels", doc)
+    names = doc.get("joint_names")
+    if names is not None and (not isinstance(names, list) or not all(isinstance(n, str) for n in names)):
+        raise LogError(f"{p}: joint_names must be a list of joint names")
+    return {k: v for k, v in channels.items() if k != "joint_names"}, names
+
+
+def read_replay_log(path: str | Path, topic_map: str | Path | None = None) -> Log:
+    """Read a log for the actuator-domain replay (LogError with a one-line reason); an .mcap file needs a
+    ``topic_map`` file (see :func:`load_topic_map`), whose ``joint_names`` replace the log's."""
+    if topic_map is None:
+        if Path(path).suffix == ".mcap":
+            raise LogError(f"{path}: an MCAP log needs a topic map (--topic-map FILE: channel -> topic/field, "
+                           "see docs/log_schema.md)")
+        return read_log(path, required=list(REQUIRED))
+    tmap, names = load_topic_map(topic_map)
+    log = read_log(path, topic_map=tmap, validate=names is None, required=list(REQUIRED))
+    if names is not None:
+        if len(names) != log.num_joints:
+            raise LogError(f"{topic_map}: {len(names)} joint_names for a log of {log.num_joints} joints")
+        log = Log(log.channels, {**log.meta, "joint_names": list(names)})
+        validate_log(log, required=list(REQUIRED), source=str(path))
+    return log
 
 
 def _t(rows: list[list], head: list[str], left: int = 1) -> str:
@@ -147,8 +182,9 @@ def _worst_column(res: CompareResult) -> tuple[str, int]:
 
 
 def run_report(log_path: str | Path, robot: str, out_dir: str | Path, *, params_path: str | Path | None = None,
-               config: ReplayConfig | None = None, max_effects: int = 3, alpha: float = 0.01,
-               progress: Callable[[str], None] | None = None, overwrite: bool = False) -> ReportResult:
+               config: ReplayConfig | None = None, max_effects: int | None = None, alpha: float = 0.01,
+               progress: Callable[[str], None] | None = None, overwrite: bool = False, strategy: str = "single",
+               topic_map: str | Path | None = None) -> ReportResult:
     """Run the whole loop on a log and write the report; see the module doc."""
     t_start = time.perf_counter()
     config = config or ReplayConfig()
@@ -158,7 +194,7 @@ def run_report(log_path: str | Path, robot: str, out_dir: str | Path, *, params_
         raise FileExistsError(f"output folder {out} is not empty (pass --overwrite to reuse it)")
     out.mkdir(parents=True, exist_ok=True)
     say(f"reading {log_path}")
-    log = read_replay_log(log_path)
+    log = read_replay_log(log_path, topic_map)
     params = load_params(robot, params_path)
     if log.meta.get("robot") != robot:
         say(f"note: log robot {log.meta.get('robot')!r} differs from --robot {robot!r}")
@@ -166,18 +202,24 @@ def run_report(log_path: str | Path, robot: str, out_dir: str | Path, *, params_
     say(f"{log.num_samples} samples at {log.rate_hz:g} Hz, {log.num_joints} joints; "
         f"{len(base)} effect(s) already in the parameter file")
     model = ActuatorBackend(params, base, config).model(log, source=str(log_path))
+    for w in model.data.warnings:
+        say(f"warning: {w}")
     say("comparing the model with the measurements")
-    loop = run_loop(model, max_effects=max_effects, alpha=alpha, progress=say)
+    loop = run_loop(model, max_rounds=max_effects, alpha=alpha, progress=say, strategy=strategy)
     rid = report_id()
     figs: list[Path] = []
     params_out = dr_out = None
-    last = [s for s in loop.accepted if s.fit is not None]
-    estimates = last[-1].fit.estimates if last else []
-    if loop.model.instances:
+    trusted, trust_notes = trusted_instances(loop.fit, log.joint_names)
+    labels = {i.label(log.joint_names) for i in trusted}
+    estimates = [e for e in (loop.fit.estimates if loop.fit else []) if e.label in labels]
+    if trusted:
         say("exporting fitted parameters")
-        params_out, _ = export_params(params, loop.model.instances, estimates, log.joint_names,
+        params_out, _ = export_params(params, trusted, estimates, log.joint_names,
                                       out / "actuators_fitted.toml", rid=rid, overwrite=True)
         dr_out = write_dr_ranges(dr_ranges(estimates), out / "dr_ranges.toml", rid)
+    for k, f in enumerate(loop.analysis.findings[:4] if loop.analysis else []):
+        if f.plot.get("x") is not None:
+            figs.append(plots.evidence_curve(f, out / f"unexplained_{k}.png"))
     say("writing figures")
     dt = 1.0 / log.rate_hz
     p0, p1 = loop.initial.prediction, loop.final.prediction
@@ -194,7 +236,8 @@ def run_report(log_path: str | Path, robot: str, out_dir: str | Path, *, params_
     figs.append(plots.waterfall(loop.ladder, out / "waterfall.png"))
     say("writing index.html")
     index = out / "index.html"
-    index.write_text(_html(log_path, log, robot, params, loop, rid, figs, out, params_out, dr_out, estimates, config))
+    index.write_text(_html(log_path, log, robot, params, loop, rid, figs, out, params_out, dr_out, estimates, config,
+                           trust_notes))
     secs = time.perf_counter() - t_start
     say(f"done: {index}")
     return ReportResult(index, loop, params_out, dr_out, figs, secs)
@@ -209,12 +252,31 @@ def _busy_window(pred, ch: str, j: int, dt: float, span: float) -> float:
 
 
 def _html(log_path, log: Log, robot: str, params: ActuatorParams, loop: LoopResult, rid: str, figs, out: Path,
-          params_out, dr_out, estimates, config: ReplayConfig) -> str:
+          params_out, dr_out, estimates, config: ReplayConfig, trust_notes: list[str] = ()) -> str:
     e = html.escape
     s = [(f"<!doctype html><html><head><meta charset='utf-8'><title>legged_tendon workbench report {rid}</title>"
           f"<style>{CSS}</style></head><body>")]
     s.append(f"<h1>Model-validation report</h1><p class='small'>{rid} &middot; log <code>{e(str(log_path))}</code> "
              f"&middot; robot <b>{e(robot)}</b> &middot; parameters <code>{e(str(params.path))}</code></p>")
+    v = loop.verdict
+    cls = {"done": "ok", "unexplained": "bad", "ambiguous": "bad", "limit": "bad"}.get(v.status, "")
+    fit0 = loop.initial.fit_all("held") if hasattr(loop.initial, "fit_all") else None
+    s.append(f"<h2>Verdict: <span class='{cls}'>{e(v.status)}</span></h2><p>{e(v.text)}</p>")
+    s.append(f"<p>{loop.rounds} round(s) of the loop ({e(loop.stop_reason)}; limit "
+             f"{loop.max_rounds if loop.max_rounds else 'none: until nothing is significant'}), {loop.wall_s:.1f} s. "
+             + (f"Held-out RMS (noise units): {loop.ladder[0].held_rms:.4g} (start) -> "
+                f"{[st for st in loop.ladder if st.accepted][-1].held_rms:.4g} (final)." if loop.ladder else "")
+             + "</p>")
+    links = [f"<a href='{e(p.name)}'>{e(p.name)}</a>" for p in (params_out, dr_out) if p is not None]
+    if links:
+        s.append("<p>Exported: " + ", ".join(links) + (f". {e('; '.join(trust_notes))}." if trust_notes else "") + "</p>")
+    if loop.analysis is not None and loop.analysis.findings:
+        s.append("<h3>What the residuals still depend on</h3><ul>"
+                 + "".join(f"<li>{e(f.text)}</li>" for f in loop.analysis.findings[:8]) + "</ul>")
+        for k, f in enumerate(loop.analysis.findings[:4]):
+            if (out / f"unexplained_{k}.png").exists():
+                s.append(f"<img src='unexplained_{k}.png' alt='{e(f.text)}'>")
+    del fit0
     s.append(f"<p>{log.num_samples} samples at {log.rate_hz:g} Hz ({log.duration:.2f} s), {log.num_joints} joints, "
              f"source: {e(str(log.meta.get('source', '?')))}. Replay: velocity {config.velocity}, encoder convention "
              f"{e(loop.model.data.inputs.elastic)}, sensor delay {loop.model.data.delay_samples} sample(s), split "
@@ -229,9 +291,9 @@ def _html(log_path, log: Log, robot: str, params: ActuatorParams, loop: LoopResu
     for c in loop.initial.checks:
         s.append(f"<p class='small'>Check: the clip bound {c['name']} recomputed from the logged states matches the "
                  f"logged one with fit {c['fit']:.2f} % (max |difference| {c['max_abs_diff']:.3g} N*m).</p>")
-    s.append("<img src='compare_nominal.png'>")
+    s.append("<img src='compare_nominal.png' alt='measured and predicted (nominal model) time series of the worst column'>")
     for c in loop.initial.prediction.measured:
-        s.append(f"<img src='fit_{c}.png'>")
+        s.append(f"<img src='fit_{c}.png' alt='held-out fit % of {c} per joint, nominal and fitted model'>")
     for k, it in enumerate(loop.iterations):
         s.append(f"<h2>2.{k + 1} Diagnose (round {k + 1})</h2>")
         s.append(_diag_html(it.diagnosis, k + 1, out, figs))
@@ -255,10 +317,11 @@ def _html(log_path, log: Log, robot: str, params: ActuatorParams, loop: LoopResu
                     [_f(st.fit_held[c]) for c in chans] + [_f(st.d_aic, ".0f"), _f(st.d_bic, ".0f")])
     s.append(_t(rows, ["model", "accepted", "parameters", "held-out RMS (noise units)"] +
                 [f"fit % {c} (held-out)" for c in chans] + ["dAIC", "dBIC"]))
-    s.append("<img src='waterfall.png'><img src='compare_final.png'>")
+    s.append("<img src='waterfall.png' alt='held-out RMS of every model of the ladder'>"
+             "<img src='compare_final.png' alt='the worst column: nominal and fitted model against the measurement'>")
     s.append("<h2>4. Export</h2>")
     if params_out:
-        s.append(f"<p>Fitted parameters written to <code>{e(params_out.name)}</code> (a copy of "
+        s.append(f"<p>Fitted parameters written to <a href='{e(params_out.name)}'><code>{e(params_out.name)}</code></a> (a copy of "
                  f"<code>{e(str(params.path))}</code>; effects in its <code>[[effects]]</code> tables, provenance "
                  f"<code>fitted: {rid}, 95% CI [...]</code>). Suggested domain-randomisation ranges "
                  f"(value -+ 2 x CI half-width, within the physical bounds) in <code>{e(dr_out.name)}</code>:</p>")

@@ -35,6 +35,7 @@ from legged_tendon.sysid.model import Model, Objective, usable_columns
 from legged_tendon.sysid.problem import Problem
 from legged_tendon.sysid.refit import FitResult, refit
 from legged_tendon.sysid.replay import prediction_of
+from legged_tendon.sysid.residual_analysis import ResidualAnalysis, analyse
 
 ACCEPT_PER_PARAM = 2.0
 
@@ -92,6 +93,8 @@ class LadderStep:
     d_bic: float = 0.0
     accepted: bool = True
     fit: FitResult | None = None
+    structure_share: float | None = None
+    note: str = ""
 
     @property
     def held_rms(self) -> float:
@@ -129,6 +132,48 @@ class Iteration:
     accepted: LadderStep | None = None
 
 
+@dataclass(frozen=True)
+class Ambiguity:
+    """Two explanations that fit a log equally well (neither is accepted nor exported).
+
+    Attributes:
+        labels: the two candidate labels ("+ effect@joint").
+        gains: their held-out weighted RSS reductions.
+        advice: what recording would tell them apart.
+    """
+
+    labels: tuple[str, str]
+    gains: tuple[float, float]
+    advice: str
+
+    @property
+    def text(self) -> str:
+        a, b = (lbl[2:] for lbl in self.labels)
+        return (f"{a} and {b} explain the data equally well (held-out gains {self.gains[0]:.4g} and {self.gains[1]:.4g}); "
+                f"neither is accepted or exported. To tell them apart, record {self.advice}.")
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """What the loop concludes.
+
+    Attributes:
+        status: "done" (nothing left to explain), "unexplained" (structure left that no library effect
+            explains), "ambiguous" (two explanations fit equally), "limit" (stopped by max_rounds).
+        text: one paragraph for the report and the command line.
+        unexplained: the residual findings left (sysid.residual_analysis.Finding).
+        ambiguities: the unresolved pairs.
+        unidentified: labels of fitted effects whose parameters cannot be told apart from another's (|corr| > 0.95;
+            left out of the export).
+    """
+
+    status: str
+    text: str
+    unexplained: tuple = ()
+    ambiguities: tuple = ()
+    unidentified: tuple[str, ...] = ()
+
+
 @dataclass
 class LoopResult:
     """Result of :func:`run_loop`.
@@ -142,6 +187,8 @@ class LoopResult:
         stop_reason: why the rounds ended.
         rounds: rounds run; max_rounds: the limit (None: until nothing is significant).
         wall_s: seconds spent.
+        verdict: the conclusion (:class:`Verdict`).
+        analysis: the residual analysis of the final model (``sysid.residual_analysis``).
     """
 
     initial: CompareResult
@@ -154,6 +201,8 @@ class LoopResult:
     rounds: int = 0
     max_rounds: int | None = None
     wall_s: float = 0.0
+    verdict: Verdict | None = None
+    analysis: ResidualAnalysis | None = None
 
     @property
     def accepted(self) -> list[LadderStep]:
@@ -200,10 +249,69 @@ def _try_group(nominal: Model, model: Model, group: list, names: Sequence[str], 
     return model.with_instances(fit.instances), fit
 
 
+MIN_EFFECT_SHARE = 0.5   # a library effect must explain this share of the structured residual it touches
+EQUAL_GAIN = 0.1         # two explanations within this relative held-out gain of each other are ambiguous
+MAX_CORR = 0.95          # fitted parameters of two effects correlated beyond this are not identified
+
+
+def held_ss(model: Model, cols: Sequence[tuple[str, int]]) -> dict[tuple[str, int], float]:
+    """Held-out sum of squares of the residual about its training mean, per (channel, column)."""
+    res = model.residual()
+    d = model.data
+    out = {}
+    for ch, col in cols:
+        y = res[ch][:, col]
+        ok = d.valid & np.isfinite(y)
+        tr, he = d.train & ok, d.held & ok
+        m = float(np.mean(y[tr])) if tr.any() else 0.0
+        out[(ch, col)] = float(np.sum((y[he] - m) ** 2))
+    return out
+
+
+def structure_share(model: Model, new: Model, cols: Sequence[tuple[str, int]], ra: ResidualAnalysis) -> float | None:
+    """Share of the structured held-out residual of ``cols`` that ``new`` removes (None: those columns have
+    no structure the residual analysis can see)."""
+    cols = [c for c in cols if ra.structured.get(c, 0.0) >= ra.min_share]
+    if not cols:
+        return None
+    ss0, ss1 = held_ss(model, cols), held_ss(new, cols)
+    S = sum(ra.structured[c] * ss0[c] for c in cols)
+    return sum(ss0[c] - ss1[c] for c in cols) / S if S > 0 else None
+
+
+def _variants(a: list, b: list) -> bool:
+    """Two candidate groups on the same joints at the same stages (e.g. Coulomb + viscous vs Stribeck)."""
+    ja, jb = {c.joint for c in a}, {c.joint for c in b}
+    sa, sb = set(a[0].effect.stages), set(b[0].effect.stages)
+    return ja == jb and sa == sb and set(a[0].effect.channels) == set(b[0].effect.channels)
+
+
+def unidentified(fit: FitResult | None, names: Sequence[str]) -> list[tuple[str, str, float]]:
+    """(label a, label b, corr) of parameters of two different effects correlated beyond MAX_CORR."""
+    if fit is None or fit.corr.size == 0:
+        return []
+    owner = [e.label for e in fit.estimates]
+    out = []
+    P = len(owner)
+    for i in range(P):
+        for j in range(i + 1, P):
+            c = float(fit.corr[i, j])
+            if owner[i] != owner[j] and np.isfinite(c) and abs(c) > MAX_CORR:
+                out.append((owner[i], owner[j], c))
+    return out
+
+
 def run_loop(model: Model, *, strategy: str = "single", max_rounds: int | None = None, tries: int = 3,
-             alpha: float = 0.01, effects: Sequence[str] | None = None,
+             alpha: float = 0.01, effects: Sequence[str] | None = None, min_effect_share: float = MIN_EFFECT_SHARE,
              progress: Callable[[str], None] | None = None, max_effects: int | None = None) -> LoopResult:
     """Compare, diagnose, add, refit and accept on held-out data until nothing is missing.
+
+    A candidate is accepted when its held-out weighted RSS falls by more than ``ACCEPT_PER_PARAM`` per added
+    parameter *and* it explains at least ``min_effect_share`` of the structured residual of the columns it
+    touches (``sysid.residual_analysis``): a library effect that only nibbles at a residual the library
+    cannot explain is not added. Two candidates on different joints or stages whose held-out gains are
+    within ``EQUAL_GAIN`` of each other are ambiguous: neither is added. The result's verdict says whether
+    the model is done, what is left unexplained (and what it depends on), or what was ambiguous.
 
     Args:
         model: the start (usually the nominal chain on a prepared log).
@@ -213,6 +321,7 @@ def run_loop(model: Model, *, strategy: str = "single", max_rounds: int | None =
         tries: candidates ("single") or effect names ("grouped") tried per round.
         alpha: family-wise error rate of the diagnosis.
         effects: effect names to test (default: every registered effect).
+        min_effect_share: see above.
         progress: optional callable(str).
     """
     if strategy not in STRATEGIES:
@@ -220,6 +329,8 @@ def run_loop(model: Model, *, strategy: str = "single", max_rounds: int | None =
     limit = max_rounds if max_rounds is not None else max_effects
     if limit is not None and limit < 1 or tries < 1:
         raise ValueError(f"max_rounds and tries must be >= 1, got {limit}, {tries}")
+    if not 0 <= min_effect_share < 1:
+        raise ValueError(f"min_effect_share: expected 0 <= share < 1, got {min_effect_share}")
     say = progress or (lambda s: None)
     t0 = time.time()
     names = model.data.joint_names
@@ -229,7 +340,9 @@ def run_loop(model: Model, *, strategy: str = "single", max_rounds: int | None =
     current = evaluate_step(model, "nominal" if not model.instances else "start")
     ladder = [current]
     iterations: list[Iteration] = []
+    ambiguities: list[Ambiguity] = []
     rounds = limit if limit is not None else SAFETY_ROUNDS
+    status = "limit"
     reason = (f"reached the maximum of {limit} rounds" if limit is not None
               else f"reached the safety limit of {SAFETY_ROUNDS} rounds")
     done = 0
@@ -241,15 +354,16 @@ def run_loop(model: Model, *, strategy: str = "single", max_rounds: int | None =
         done = it + 1
         sig = diag.significant
         if not sig:
-            reason = "no significant candidate effect left"
+            reason, status = "no significant candidate effect left", "checked"
             break
+        ra = analyse(model)
         if grouped:
             order = list(dict.fromkeys(c.name for c in sig))[:tries]
             cands = [(f"+ {n}@" + ",".join(names[c.joint] for c in sig if c.name == n), [c for c in sig if c.name == n])
                      for n in order]
         else:
             cands = [(f"+ {c.label}", [c]) for c in sig[:tries]]
-        best: tuple[Model, LadderStep] | None = None
+        passing: list[tuple[Model, LadderStep, list]] = []
         for label, group in cands:
             say(f"refitting with {label[2:]} (+{sum(len(c.effect.params) for c in group)} parameters)")
             tried = _try_group(nominal, model, group, names, grouped)
@@ -262,15 +376,35 @@ def run_loop(model: Model, *, strategy: str = "single", max_rounds: int | None =
             ladder.append(step)
             iteration.tried.append(step)
             ok = accepts(step, current)
-            say(f"  held-out RSS {current.rss_held:.4g} -> {step.rss_held:.4g} ({'passes' if ok else 'fails'})")
-            if ok and (best is None or margin(step, current) > margin(best[1], current)):
-                best = (new, step)
-                if not grouped:
-                    break
-        if best is None:
-            reason = "no candidate improved the held-out error"
+            cols = sorted({col for c in group for col in c.columns})
+            share = structure_share(model, new, cols, ra) if ok else None
+            step.structure_share = share
+            if ok and share is not None and share < min_effect_share:
+                ok = False
+                step.note = (f"explains only {100 * share:.0f} % of the structured residual of the columns it changes "
+                             f"(needs {100 * min_effect_share:.0f} %)")
+            say(f"  held-out RSS {current.rss_held:.4g} -> {step.rss_held:.4g} ({'passes' if ok else 'fails'}"
+                + (f"; {step.note}" if step.note else "") + ")")
+            if ok:
+                passing.append((new, step, group))
+        if not passing:
+            reason, status = "no candidate improved the held-out error enough", "checked"
             break
-        model, current = best
+        passing.sort(key=lambda p: -margin(p[1], current))
+        best = passing[0]
+        gain = lambda st: current.rss_held - st.rss_held
+        rivals = [p for p in passing[1:] if gain(p[1]) >= (1 - EQUAL_GAIN) * gain(best[1])]
+        tie = next((p for p in rivals if not _variants(p[2], best[2])), None)
+        if tie is not None:
+            advice = (f"{best[2][0].effect.excitation} (for {best[2][0].effect.name}), and "
+                      f"{tie[2][0].effect.excitation} (for {tie[2][0].effect.name})")
+            ambiguities.append(Ambiguity((best[1].label, tie[1].label), (gain(best[1]), gain(tie[1])), advice))
+            reason, status = f"ambiguous: {best[1].label[2:]} or {tie[1].label[2:]}", "ambiguous"
+            break
+        variants = [p for p in rivals if _variants(p[2], best[2])]
+        if variants:  # equally good variants of one explanation: the one with fewer parameters
+            best = min([best] + variants, key=lambda p: (p[1].k, -margin(p[1], current)))
+        model, current = best[0], best[1]
         current.accepted = True
         iteration.accepted = current
     fit = None
@@ -278,19 +412,56 @@ def run_loop(model: Model, *, strategy: str = "single", max_rounds: int | None =
         fit = refit(nominal, list(model.instances))
         model = model.with_instances(fit.instances)
     final = compare_prediction(prediction_of(model))
-    return LoopResult(initial, final, model, ladder, iterations, reason, fit, done, limit, time.time() - t0)
+    ra_final = analyse(model)
+    verdict = _verdict(status, reason, ra_final, ambiguities, unidentified(fit, names), model)
+    return LoopResult(initial, final, model, ladder, iterations, reason, fit, done, limit, time.time() - t0,
+                      verdict, ra_final)
+
+
+ADD_EFFECT_DOC = "docs/workbench.md, \"Adding your own effect\""
+
+
+def _verdict(status: str, reason: str, ra: ResidualAnalysis, ambiguities: list[Ambiguity],
+             unident: list[tuple[str, str, float]], model: Model) -> Verdict:
+    added = ", ".join(i.label(model.data.joint_names) for i in model.instances) or "no effect"
+    un = tuple(sorted({a for a, _, _ in unident} | {b for _, b, _ in unident}))
+    parts = [f"Added: {added}."]
+    if un:
+        parts.append("Not identifiable (parameters of " + "; ".join(f"{a} and {b} correlate {c:+.2f}" for a, b, c in unident)
+                     + "): left out of the export.")
+    if status == "ambiguous":
+        parts += [a.text for a in ambiguities]
+        return Verdict("ambiguous", " ".join(parts), tuple(ra.findings), tuple(ambiguities), un)
+    if ra.findings:
+        sig = "; ".join(f.text for f in ra.findings[:3])
+        parts.append(f"No library effect explains what is left: {sig}. Add an effect for it ({ADD_EFFECT_DOC}) and run "
+                     "the loop again.")
+        return Verdict("unexplained" if status != "limit" else "limit", " ".join(parts), tuple(ra.findings),
+                       tuple(ambiguities), un)
+    if status == "limit":
+        parts.append(f"Stopped: {reason}.")
+        return Verdict("limit", " ".join(parts), (), tuple(ambiguities), un)
+    parts.append("Done: no residual column depends on a tested regressor beyond "
+                 f"{100 * ra.min_share:.0f} % of its held-out variance, and no library effect is significant.")
+    return Verdict("done", " ".join(parts), (), tuple(ambiguities), un)
 
 
 def trusted_instances(fit: FitResult | None, names: Sequence[str]) -> tuple[list[EffectInstance], list[str]]:
     """The fitted instances worth simulating: a parameter fitted *at a physical bound other than its null*
     is not identified (the data push it there; its interval reaches the bound) and is set to its null; an
-    instance left at its null is dropped. Returns (instances, one note per change)."""
+    instance left at its null, or whose parameters correlate beyond MAX_CORR with another effect's, is
+    dropped. Returns (instances, one note per change)."""
     if fit is None:
         return [], []
     out, notes = [], []
+    unident = {lbl for a, b, _ in unidentified(fit, names) for lbl in (a, b)}
     for inst in fit.instances:
         theta = np.array(inst.theta, dtype=np.float64)
         label = inst.label(names)
+        if label in unident:
+            notes.append(f"{label}: its parameters cannot be told apart from another effect's (|corr| > {MAX_CORR}), "
+                         "left out")
+            continue
         for k, p in enumerate(inst.effect.params):
             e = fit.estimate(label, p.name)
             if e.at_bound and abs(e.value - p.null) > 1e-4 * p.scale:

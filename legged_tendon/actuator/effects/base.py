@@ -117,6 +117,8 @@ class Effect:
             its row in ``c.theta`` and ``c.state``). Empty: the effect cannot be simulated.
         state_floats: floats of per-env state the Warp stages keep between chain steps (may depend on the
             chain step ``dt``: override ``state_size``).
+        excitation: what a recording needs to show the effect (the workbench quotes it when two
+            explanations fit a log equally).
     """
 
     name: ClassVar[str] = ""
@@ -130,6 +132,7 @@ class Effect:
     description: ClassVar[str] = ""
     warp: ClassVar[dict[str, Any]] = {}
     state_floats: ClassVar[int] = 0
+    excitation: ClassVar[str] = "motion that exercises the effect's stage over its whole range"
 
     # ------------------------------------------------------------------ definition checks
     @classmethod

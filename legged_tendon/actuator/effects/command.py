@@ -75,6 +75,7 @@ class Delay(Effect):
     channels = ("tau_m", "tau_j", "enc_err")
     description = ("The motor applies the command d seconds late (bus and driver latency): u'(t) = u(t - d), "
                    "fractional delays by linear interpolation; the first sample is held before the log starts.")
+    excitation = "fast command changes (steps, or a chirp to tens of Hz): a delay shifts the response without changing its amplitude"
     warp = {"command": delay_wp}
 
     def state_size(self, dt: float) -> int:
@@ -104,6 +105,7 @@ class MotorLag(Effect):
                    "constant T_m, discretised with backward Euler (stable, exact at T_m = 0 and differentiable "
                    "there): u'[t] = a u'[t-1] + (1 - a) u[t], a = T_m / (T_m + dt), starting in steady state on "
                    "the first command.")
+    excitation = "fast command changes (steps, or a chirp to tens of Hz): a lag rounds the response and lowers its amplitude with frequency"
     warp = {"command": motor_lag_wp}
     state_floats = 2
 
@@ -135,6 +137,7 @@ class DeadZone(Effect):
     channels = ("tau_m", "tau_j", "enc_err")
     description = ("The driver ignores small commands (PWM dead time, deadband): u' = sign(u) max(|u| - delta, 0) "
                    "on the clipped command it receives.")
+    excitation = "small commands around zero with the joint held still"
     warp = {"motor": dead_zone_wp}
 
     def apply(self, stage, sig, theta, joint, inputs):

@@ -38,6 +38,7 @@ class CoulombViscous(Effect):
     channels = ("tau_j",)
     description = ("Dry and viscous friction at the joint: tau_j' = tau_j - F_c sgn(qd) - b qd, "
                    f"sgn(v) = tanh(v / {SIGN_VELOCITY:g} rad/s).")
+    excitation = "slow motion through zero velocity at several speeds"
     warp = {"joint": coulomb_viscous_wp}
 
     def apply(self, stage, sig, theta, joint, inputs):
@@ -60,6 +61,7 @@ class Stribeck(Effect):
     description = ("Friction that is larger at low speed (break-away) than in sliding: tau_j' = tau_j - "
                    "[F_c + dF exp(-(qd / v_s)^2)] sgn(qd) - b qd, sgn(v) = tanh(v / "
                    f"{SIGN_VELOCITY:g} rad/s).")
+    excitation = "very slow motion (below the Stribeck velocity) and fast motion"
     warp = {"joint": stribeck_wp}
 
     def apply(self, stage, sig, theta, joint, inputs):
@@ -86,6 +88,7 @@ class JointSpring(Effect):
     description = ("Wiring, hoses or a parallel spring in the tendon path add a torque proportional to the joint "
                    "angle: tau_j' = tau_j - k_s q (negative k_s: a destabilising spring, e.g. gravity on an "
                    "unmodelled mass).")
+    excitation = "large joint excursions held at low speed"
     warp = {"joint": joint_spring_wp}
 
     def apply(self, stage, sig, theta, joint, inputs):

@@ -53,6 +53,7 @@ class Cogging(Effect):
     description = ("The motor's magnets and slots make a torque ripple periodic in the motor angle theta_m = "
                    "(A^T q)_i: u' = u + a_s sin(n theta_m) + a_c cos(n theta_m), n = round(n) periods per revolution "
                    "(amplitude sqrt(a_s^2 + a_c^2)).")
+    excitation = "slow motion over several motor revolutions at low load"
     warp = {"motor": cogging_wp}
 
     def apply(self, stage, sig, theta, joint, inputs):
@@ -75,6 +76,7 @@ class ThermalDerating(Effect):
                    "dissipated, ~u^2: H[t] = a H[t-1] + (1 - a) u[t]^2, a = T_th / (T_th + dt), H = 0 (cold) at the "
                    "start; the motor applies u' = u max(1 - alpha H, 0). A residual that grows with the time "
                    "integral of the squared torque is its signature.")
+    excitation = "a long run at high torque (minutes), then the same motion cold"
     warp = {"motor": thermal_derating_wp}
     state_floats = 1
 

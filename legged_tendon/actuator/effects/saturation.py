@@ -38,6 +38,7 @@ class CurrentSaturation(Effect):
     description = ("The driver's current limit caps the motor torque at rho times the peak torque of the "
                    "parameter file: u' = clip(u, -rho tau_pk, rho tau_pk). rho = 1 is the nominal chain "
                    "(its clip bound never exceeds tau_pk).")
+    excitation = "large commands at standstill"
     warp = {"motor": current_saturation_wp}
 
     def apply(self, stage, sig, theta, joint, inputs):
@@ -63,6 +64,7 @@ class TorqueSpeedSaturation(Effect):
                    "speed omega_0 = 1/g (below the parameter file's max_speed when the supply voltage is lower "
                    "than the motor's rating). Where u * omega_m > 0: u' = clip(u, +-tau_pk max(1 - g |omega_m|, 0)); "
                    "braking quadrants are not limited.")
+    excitation = "large commands while the motor turns fast in the direction of the torque"
     warp = {"motor": torque_speed_saturation_wp}
 
     def apply(self, stage, sig, theta, joint, inputs):

@@ -24,6 +24,7 @@ class SensorOffsetScale(Effect):
               Param("offset", "N*m", -20.0, 20.0, 0.0, ((-2.0, -0.5), (0.5, 2.0)), doc="offset"))
     channels = ("tau_j",)
     description = "The joint-torque sensor reads y = (1 + scale) tau_j + offset (the physics is unchanged)."
+    excitation = "holding the joint at zero and at known loads"
     warp = {"sensor": sensor_offset_scale_wp}
 
     def apply(self, stage, sig, theta, joint, inputs):
@@ -49,6 +50,7 @@ class JointEncoderScale(Effect):
     description = ("The joint encoder (or its calibration) reads q_meas = (1 + s) q. Against the logged q_meas the "
                    "motor encoders (right) show an error enc += -s/(1 + s) (A^T e_j) q_meas on every motor coupled to "
                    "the joint; the simulator's controller reads q_meas in its error model.")
+    excitation = "large joint excursions at low load (the motor encoders are the reference)"
     warp = {"encoder": joint_encoder_scale_wp}
 
     def apply(self, stage, sig, theta, joint, inputs):

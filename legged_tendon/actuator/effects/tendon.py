@@ -57,6 +57,7 @@ class TendonStiffness(Effect):
     index = "motor"
     params = (Param("s", "1", 0.2, 5.0, 1.0, ((0.6, 0.85), (1.25, 1.6)), doc="true / nominal tendon stiffness"),)
     channels = ("enc_err",)
+    excitation = "large torques in both directions with the joint held"
     warp = {"encoder": tendon_stiffness_wp}
     description = ("The tendon of motor i stretches by tau_m / (s K r_m^2) (motor side) instead of "
                    "tau_m / (K r_m^2): the encoders read an extra (1/s - 1) tau_m / (K r_m^2). Tendon motors only.")
@@ -79,6 +80,7 @@ class TendonSlack(Effect):
     index = "motor"
     params = (Param("s_len", "m", 0.0, 0.005, 0.0, ((0.0004, 0.0015),), doc="cable slack length"),)
     channels = ("enc_err",)
+    excitation = "torque reversals with the joint held"
     warp = {"encoder": tendon_slack_wp}
     description = ("A slack of length s_len in the cable pair: the motor leads (or trails) the drum by s_len / r_m "
                    "depending on which cable carries the load: enc += (s_len / r_m) tanh(tau_m / tau_w), "
@@ -133,6 +135,7 @@ class Backlash(Effect):
     screen = "profile"
     profile_param = "b"
     channels = ("enc_err",)
+    excitation = "motion reversals at low load"
     warp = {"encoder": backlash_wp}
     state_floats = 3
     description = ("A gap of width b between motor and drum (gear or capstan play): the motor leads the drum by "

@@ -59,6 +59,7 @@ class CouplingError(Effect):
     params = tuple(Param(f"dJ_{i}", "1", -0.3, 0.3, 0.0, ((-0.1, -0.03), (0.03, 0.1)),
                          doc=f"change of J_m2j[row, coupled_joints[{i}]]") for i in range(3))
     channels = ("tau_j", "enc_err")
+    excitation = "moving the coupled joints one at a time (the error scales with the other motors' torques)"
     warp = {"transmission": coupling_error_transmission_wp, "encoder": coupling_error_encoder_wp}
     description = ("The tendon routing differs from the coupling matrix of the parameter file: row r of the "
                    "coupling block becomes J[r] + dJ, so tau_j[r] gains k_r sum_i dJ_i tau_m[c_i] and the motor "
@@ -95,6 +96,7 @@ class AsymmetricEfficiency(Effect):
     params = (Param("mu_f", "1", 0.0, 0.5, 0.0, ((0.12, 0.25),), doc="forward (driving) loss, eta_f = 1 - mu_f"),
               Param("mu_b", "1", 0.0, 0.5, 0.0, ((0.0, 0.04),), doc="backward loss, eta_b = 1 - mu_b"))
     channels = ("tau_j",)
+    excitation = "driving and back-driving the joint (lifting and lowering a load)"
     warp = {"transmission": asymmetric_efficiency_wp}
     description = ("Power flowing from motor to joint (tau_j qd > 0) loses a fraction mu_f: tau_j' = (1 - mu_f) "
                    "tau_j; power flowing back (tau_j qd < 0) needs more joint torque for the same motor torque: "
@@ -121,6 +123,7 @@ class CapstanFriction(Effect):
               Param("tau_pre", "N*m", 0.0, 60.0, 6.0, ((3.0, 8.0),), nuisance=True,
                     doc="joint torque equivalent of the cable pretension"))
     channels = ("tau_j",)
+    excitation = "slow motion at several loads, in both directions"
     warp = {"transmission": capstan_friction_wp}
     description = ("Friction on the pulleys of a pretensioned tendon drive is proportional to the cable "
                    "tensions (capstan equation, small mu*beta): while both cables are taut the loss is set by "

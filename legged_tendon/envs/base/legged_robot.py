@@ -27,7 +27,7 @@ from legged_tendon.actuator.warp_chain import WarpChain
 from legged_tendon.envs.base.config import Cfg, ConfigError
 from legged_tendon.envs.base.domain_rand import DomainRandomization
 from legged_tendon.envs.base.math_utils import quat_rotate_inverse, quat_to_roll_pitch
-from legged_tendon.envs.base.observations import BaseObservations, obs_layout
+from legged_tendon.envs.base.observations import BaseObservations, check_obs_names, obs_layout
 from legged_tendon.envs.base.post_physics import PostPhysics
 from legged_tendon.envs.base.random_pool import RandomPool
 from legged_tendon.envs.base.rewards import BaseRewards
@@ -69,6 +69,7 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         self.joint_names = list(self.setup.joint_names)
         self.num_actions = self.num_dof = len(self.joint_names)
         self._check_rewards()
+        check_obs_names(type(self), cfg.observations)  # before anything is built
         self._build_sim()
         self.dr = DomainRandomization(cfg.domain_rand, self)
         self._build_chain()

@@ -47,6 +47,15 @@ def _finite_float(v: object, where: str) -> float:
     return float(v)
 
 
+def check_obs_names(env_class: type, cfg: Cfg) -> None:
+    """ConfigError for an observation term name (groups, scales, noise) the env class does not provide."""
+    known = sorted(n[5:] for n in dir(env_class) if n.startswith("_obs_"))
+    for section in ("policy", "critic", "scales", "noise"):
+        for name in getattr(cfg, section):
+            if f"_obs_{name}" not in dir(env_class):
+                raise ConfigError(f"observations.{section}: unknown term {name!r} (known: {', '.join(known)})")
+
+
 def obs_layout(env: object, cfg: Cfg) -> ObsLayout:
     """Check the observation config against the env's terms and resolve it (needs the env's buffers to
     measure each term's width)."""

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from legged_tendon import ROBOTS_DIR
+from legged_tendon.actuator.modes import BOUND_MODES
 from legged_tendon.actuator.spec import ActuatorSpec, ChainUse
 from legged_tendon.assets.actuator_params import ActuatorParams, load_actuator_params
 from legged_tendon.assets.mjcf_writer import initial_base_height
@@ -111,6 +112,9 @@ class RobotSetup:
         act_file = resolve_actuator_file(cfg.actuator.file, folder)
         params = load_actuator_params(act_file)
         if cfg.actuator.bound_mode is not None:
+            if cfg.actuator.bound_mode not in BOUND_MODES:
+                raise ConfigError(f"actuator.bound_mode: expected one of {BOUND_MODES} or None, got "
+                                  f"{cfg.actuator.bound_mode!r}")
             params = params.replace(bound_mode=cfg.actuator.bound_mode)
         mjcf = folder / f"{robot.name}.xml"
         names = mjcf_joint_names(mjcf)
@@ -128,11 +132,14 @@ class RobotSetup:
         physics_dt = float(cfg.sim.physics_dt)
         c = cfg.control
         scale = c.action_scale if c.control_type == "P" else c.torque_scale
-        use = ChainUse(model=cfg.actuator.model, control_type=c.control_type, clip_mode=cfg.actuator.clip_mode,
-                       elastic=cfg.actuator.elastic, apply_motor_error=bool(cfg.actuator.apply_motor_error),
-                       action_scale=(float(scale),) * len(JOINT_NAMES),
-                       kp=tuple(_per_joint(c.stiffness, "control.stiffness")),
-                       kd=tuple(_per_joint(c.damping, "control.damping")), default_q=tuple(default_q))
+        try:
+            use = ChainUse(model=cfg.actuator.model, control_type=c.control_type, clip_mode=cfg.actuator.clip_mode,
+                           elastic=cfg.actuator.elastic, apply_motor_error=bool(cfg.actuator.apply_motor_error),
+                           action_scale=(float(scale),) * len(JOINT_NAMES),
+                           kp=tuple(_per_joint(c.stiffness, "control.stiffness")),
+                           kd=tuple(_per_joint(c.damping, "control.damping")), default_q=tuple(default_q))
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(str(exc)) from None
         try:
             spec = ActuatorSpec.build(params, use, num_legs=len(LEG_NAMES), joint_names=names)
         except ValueError as exc:
