@@ -1,11 +1,11 @@
 """Worker for tests/test_distributed.py, started by torchrun with 2 CPU processes (gloo).
 
-Builds the real training stack through legged_tendon.rl.train.build with --distributed, runs one
-PPO iteration, then writes what the test checks into <out>/rank<r>.json: the rank, the device, the
-seed, a digest of the actor/critic parameters and whether this rank got a run folder.
+Runs the real training stack through legged_tendon.rl.train.train_task with ``distributed=True`` for one
+PPO iteration (its Runner wrapped to look inside), then writes what the test checks into
+<out>/rank<r>.json: the rank, the device, the seed, a digest of the actor/critic parameters before and
+after the update and whether this rank got a run folder.
 """
 
-import argparse
 import hashlib
 import json
 import os
@@ -26,23 +26,29 @@ def digest(module) -> str:
 
 def main() -> int:
     out = Path(sys.argv[1])
-    from legged_tendon.rl.train import build
+    import legged_tendon.rl.train as train_mod
 
-    args = argparse.Namespace(task="biped_jump", num_envs=2, seed=None, max_iterations=1, device="cpu",
-                              headless=True, resume=False, load_run=None, checkpoint=None,
-                              experiment_name="dist_test", run_name="", distributed=True, log_root=None)
-    runner, env, run_dir, _ = build(args, log_root=out / "logs")
-    before = digest(runner.alg.actor)
-    runner.learn(1)
-    import torch.distributed as dist
+    seen = {}
 
-    rank = dist.get_rank()
-    info = {"rank": rank, "world": dist.get_world_size(), "device": args.device, "seed": runner.cfg["seed"],
-            "actor": digest(runner.alg.actor), "critic": digest(runner.alg.critic), "actor_before": before,
-            "run_dir": str(run_dir) if run_dir else None, "backend": dist.get_backend()}
-    (out / f"rank{rank}.json").write_text(json.dumps(info))
-    dist.barrier()
-    dist.destroy_process_group()
+    class Inspecting(train_mod.Runner):
+        def __init__(self, *a, **k):
+            super().__init__(*a, **k)
+            seen["actor_before"] = digest(self.alg.actor)
+            seen["env_device"] = str(self.env.device)
+
+        def learn(self, *a, **k):
+            super().learn(*a, **k)
+            import torch.distributed as dist  # train_task destroys the process group after learn
+
+            seen.update(rank=dist.get_rank(), world=dist.get_world_size(), backend=dist.get_backend(),
+                        seed=self.cfg["seed"], actor=digest(self.alg.actor), critic=digest(self.alg.critic),
+                        distributed=bool(self.is_distributed))
+
+    train_mod.Runner = Inspecting
+    run_dir = train_mod.train_task("biped_jump", device="cpu", num_envs=2, iterations=1, log_root=out / "logs",
+                                   experiment_name="dist_test", distributed=True, progress=lambda s: None)
+    info = {**seen, "device": seen["env_device"], "run_dir": str(run_dir) if run_dir else None}
+    (out / f"rank{seen['rank']}.json").write_text(json.dumps(info))
     return 0
 
 

@@ -73,10 +73,14 @@ def test_explicit_env_count_kept_on_cpu(no_cuda):
     assert (out.device, out.num_envs) == ("cpu", 8)
 
 
-def test_explicit_cpu_device_keeps_num_envs_unset():
+def test_explicit_cpu_device_gets_the_cpu_env_count():
+    """--device cpu without --num_envs: the CPU default (not the config's GPU-sized 4096)."""
     ap, args = parse(["--device", "cpu", "--task", "biped_jump_static", "--max_iterations", "2"])
     out = cli.check_args(ap, args)
-    assert (out.device, out.num_envs, out.task, out.max_iterations) == ("cpu", None, "biped_jump_static", 2)
+    assert cli.CPU_DEFAULT_ENVS == 64
+    assert (out.device, out.num_envs, out.task, out.max_iterations) == ("cpu", 64, "biped_jump_static", 2)
+    ap, args = parse(["--device", "cpu", "--num_envs", "3"])
+    assert cli.check_args(ap, args).num_envs == 3
 
 
 def test_defaults():

@@ -1,5 +1,6 @@
-"""Multi-process training on the CPU (2 ranks, gloo): both ranks step and update, the averaged
-gradients keep the parameters identical across ranks, seeds differ by rank, only rank 0 writes."""
+"""Multi-process training on the CPU (2 ranks, gloo) through train_task(distributed=True): both ranks step
+and update, the averaged gradients keep the parameters identical across ranks, seeds differ by rank, only
+rank 0 writes; without torchrun, distributed=True is refused."""
 
 import json
 import os
@@ -26,7 +27,7 @@ def ranks(tmp_path_factory):
     env = dict(os.environ, GIT_PYTHON_REFRESH="quiet", MUJOCO_GL="disable", OMP_NUM_THREADS="1")
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", "--master_addr=127.0.0.1",
            f"--master_port={_free_port()}", str(worker), str(out)]
-    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=900)
+    proc = subprocess.run(cmd, check=False, env=env, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     infos = [json.loads((out / f"rank{r}.json").read_text()) for r in (0, 1)]
     return out, infos
@@ -36,6 +37,11 @@ def test_both_ranks_ran_with_gloo(ranks):
     _, infos = ranks
     assert [i["rank"] for i in infos] == [0, 1]
     assert all(i["world"] == 2 and i["backend"] == "gloo" and i["device"] == "cpu" for i in infos)
+
+
+def test_every_rank_trained_distributed(ranks):
+    _, infos = ranks
+    assert all(i["distributed"] for i in infos)
 
 
 def test_parameters_equal_across_ranks_after_update(ranks):
@@ -56,3 +62,12 @@ def test_only_rank0_writes(ranks):
     runs = list((out / "logs" / "dist_test").iterdir())
     assert [str(p) for p in runs] == [r0["run_dir"]]
     assert sorted(p.name for p in Path(r0["run_dir"]).glob("model_*.pt")) == ["model_0.pt"]
+
+
+def test_distributed_without_torchrun_is_refused(monkeypatch, tmp_path):
+    from legged_tendon.rl.train import train_task
+
+    monkeypatch.delenv("WORLD_SIZE", raising=False)
+    with pytest.raises(SystemExit, match="torchrun"):
+        train_task("biped_jump", device="cpu", num_envs=2, iterations=1, log_root=tmp_path, distributed=True)
+    assert list(tmp_path.iterdir()) == []

@@ -52,7 +52,7 @@ SEED = 11
 ANKLE_R_M = 0.011  # m, the ankle motor pulley of the changed file (actuators.toml: 0.015)
 # width of the policy group's terms of biped_jump, in order (written out here, not taken from the env)
 POLICY = (("base_ang_vel", 3), ("projected_gravity", 3), ("dof_pos", D), ("dof_vel", D), ("actions", D), ("phase", 2))
-# every buffer the chain fills (the reference's keys, minus the per-leg penalty)
+# buffers the chain fills (at least these; the reference's keys, minus the per-leg penalty)
 BUFFER_NAMES = {"q_target", "tau_pd", "m_pos", "m_vel", "m_target", "enc", "e1", "e2", "dtau_e", "dtau", "tau_cmd", "u",
                 "tau_j_safe", "b_j_clip", "tau_m_bound", "tau_m", "tau_j", "tau_j_meas"}
 
@@ -107,10 +107,10 @@ def build_spec(task: str, file: Path = ACTUATORS, overrides: dict | None = None,
         params = params.replace(bound_mode=cfg.actuator.bound_mode)
     c, a = cfg.control, cfg.actuator
     scale = c.action_scale if c.control_type == "P" else c.torque_scale
-    use = dict(model=a.model, control_type=c.control_type, clip_mode=a.clip_mode, elastic=a.elastic,
-               apply_motor_error=bool(a.apply_motor_error), action_scale=(float(scale),) * M,
-               kp=tuple(float(c.stiffness[j]) for j in JOINTS), kd=tuple(float(c.damping[j]) for j in JOINTS),
-               default_q=tuple(ROBOT.default_angle(leg, j) for leg in LEGS for j in JOINTS))
+    use = {"model": a.model, "control_type": c.control_type, "clip_mode": a.clip_mode, "elastic": a.elastic,
+           "apply_motor_error": bool(a.apply_motor_error), "action_scale": (float(scale),) * M,
+           "kp": tuple(float(c.stiffness[j]) for j in JOINTS), "kd": tuple(float(c.damping[j]) for j in JOINTS),
+           "default_q": tuple(ROBOT.default_angle(leg, j) for leg in LEGS for j in JOINTS)}
     use.update(use_changes)
     return ActuatorSpec.build(params, ChainUse(**use), num_legs=2, joint_names=JOINT_NAMES, effects=())
 
@@ -190,10 +190,13 @@ def got_buffers(env) -> dict[str, np.ndarray]:
 
 
 def compare(got: dict[str, np.ndarray], want: dict[str, np.ndarray], tag: str) -> None:
-    assert set(got) - {"penalty"} == BUFFER_NAMES and set(want) - {"penalty"} == BUFFER_NAMES
+    """Every buffer the reference computes (at least BUFFER_NAMES) against the env's."""
+    names = set(want) - {"penalty"}
+    assert BUFFER_NAMES <= names, sorted(BUFFER_NAMES - names)
+    assert names <= set(got), sorted(names - set(got))
     pos = float(np.abs(want["m_pos"]).max() + np.abs(want["m_target"]).max())
     scales = {"e1": pos, "e2": pos, "enc": pos, "dtau_e": 1e6 * 0.015**2 * pos}  # float32 rounding of the angles
-    for name in sorted(BUFFER_NAMES) + ["penalty"]:
+    for name in sorted(names) + ["penalty"]:
         assert_close32(got[name], want[name], scale=scales.get(name), rtol=1e-4, name=f"{tag}: {name}")
 
 

@@ -264,3 +264,46 @@ def test_runner_dict_layout():
     # a fresh dict every call (rsl_rl mutates its cfg)
     d["actor"]["hidden_dims"].append(1)
     assert runner_dict(t)["actor"]["hidden_dims"] == [256, 256, 128]
+
+
+# ----------------------------------------------------------------------------- value types and finiteness
+@pytest.mark.parametrize("key, value, named", [
+    ("control.decimation", 2.5, "expected an integer"),
+    ("control.decimation", True, "expected an integer"),
+    ("sim.physics_dt", "abc", "expected a number"),
+    ("sim.physics_dt", float("nan"), "finite"),
+    ("rewards.scales.jump_height", float("nan"), "finite"),
+    ("rewards.scales.jump_height", None, "finite number"),
+    ("rewards.scales.jump_height", "high", "finite number"),
+    ("observations.add_noise", 1, "expected a bool"),
+    ("observations.policy", "dof_pos", "expected a list"),
+])
+def test_bad_value_types_are_named(key, value, named):
+    with pytest.raises(ConfigError, match=f"{key.replace('.', '[.]')}.*{named}"):
+        resolve(LeggedRobotCfg, {key: value})
+
+
+def test_integers_stay_integers_and_ints_become_floats():
+    cfg = resolve(LeggedRobotCfg, {"control.decimation": 2.0, "sim.physics_dt": 1})
+    assert cfg.control.decimation == 2 and type(cfg.control.decimation) is int
+    assert cfg.sim.physics_dt == 1.0 and type(cfg.sim.physics_dt) is float
+
+
+def test_bad_values_in_a_config_class_fail_at_resolution():
+    class NanScale(LeggedRobotCfg):
+        class rewards(LeggedRobotCfg.rewards):
+            class scales(LeggedRobotCfg.rewards.scales):
+                jump_height = float("nan")
+
+    class NoneScale(LeggedRobotCfg):
+        class rewards(LeggedRobotCfg.rewards):
+            class scales(LeggedRobotCfg.rewards.scales):
+                alive = None
+
+    class FloatDecimation(LeggedRobotCfg):
+        class control(LeggedRobotCfg.control):
+            decimation = 2.5
+
+    for cls, named in ((NanScale, "jump_height"), (NoneScale, "alive"), (FloatDecimation, "decimation")):
+        with pytest.raises(ConfigError, match=named):
+            resolve(cls)

@@ -8,18 +8,11 @@ import random
 
 import pytest
 
-from legged_tendon.studies.experiments import (
-    TASKS,
-    Budget,
-    UnitResult,
-    iterations_run,
-    main_args,
-    merge_units,
-    worker_from_args,
-)
+from legged_tendon.scripts.experiments import main
+from legged_tendon.studies.budget import PLANT, TASKS, Budget, UnitResult, iterations_run, merge_units
+from legged_tendon.studies.experiments import main_args, worker_from_args
 from legged_tendon.studies.jobs import UnitFailed, part_path, read_part, run_parallel, worker_argv, write_part
 from legged_tendon.studies.results_report import training_table
-from legged_tendon.scripts.experiments import main
 
 SEEDS = (3, 7)
 
@@ -42,8 +35,8 @@ def _expected(b: Budget) -> tuple[dict, dict]:
                                       "model": {"apex_gain": seed + 0.5}, "plant": {"apex_gain": seed + 0.25},
                                       "iterations": seed * 10, "train_s": seed * 1.5}
     budget = {"iterations": 5, "num_envs": 8, "seeds": [3, 7], "eval_envs": 2, "eval_seconds": 1.0, "device": "cpu",
-              "plant": {"plant.enabled": True}, "close_loop": True, "close_loop_iterations": 0,
-              "close_loop_envs": 4, "max_time_s": 12.5}
+              "plant": {"actuator.file": "my_plant.toml"}, "close_loop": True, "close_loop_iterations": 0,
+              "close_loop_envs": 4, "max_time_s": 12.5, "env_overrides": {"sim.physics_dt": 0.004}}
     results = {"budget": budget, "runs": runs,
                "close_loop": {"biped_jump/3": {"gap": "biped_jump-3"}, "biped_jump/7": {"gap": "biped_jump-7"}}}
     rollouts = {t: (f"ro_model_{t}", f"ro_plant_{t}") for t in TASKS}
@@ -52,7 +45,8 @@ def _expected(b: Budget) -> tuple[dict, dict]:
 
 def _budget() -> Budget:
     return Budget(iterations=5, num_envs=8, seeds=SEEDS, eval_envs=2, eval_seconds=1.0, device="cpu",
-                  plant={"plant.enabled": True}, close_loop=True, max_time_s=12.5)
+                  plant={"actuator.file": "my_plant.toml"}, close_loop=True, max_time_s=12.5,
+                  env_overrides={"sim.physics_dt": 0.004})
 
 
 def test_merge_gives_the_sequential_results_in_any_order():
@@ -88,13 +82,23 @@ def test_merge_rejects_missing_duplicate_and_foreign_units():
 
 def test_worker_arguments_round_trip(tmp_path):
     b = Budget(iterations=17, num_envs=33, seeds=(4, 9), eval_envs=3, eval_seconds=2.5, device="cuda:0",
-               plant={"plant.enabled": True, "plant.coulomb": 1.5, "actuator.model": "coupled"},
-               close_loop=True, close_loop_iterations=6, close_loop_envs=2, max_time_s=90.0)
+               plant={**PLANT, "actuator.file": "/some/where/plant.toml"}, close_loop=True, close_loop_iterations=6,
+               close_loop_envs=2, max_time_s=90.0, env_overrides={"sim.physics_dt": 0.004, "observations.clip": 50.0})
     ap = argparse.ArgumentParser()
     main_args(ap)
     got = worker_from_args(ap.parse_args(worker_argv(b, tmp_path, "biped_jump_static", 9)))
     assert got == (b, tmp_path, "biped_jump_static", 9)
     assert got[0].seeds == (4, 9)
+    assert got[0].env_overrides == {"sim.physics_dt": 0.004, "observations.clip": 50.0}
+    assert got[0].plant["actuator.file"] == "/some/where/plant.toml"
+
+
+def test_default_budget_uses_the_plant_file():
+    b = Budget()
+    assert b.plant["actuator.file"] == "plant_hidden_effects.toml" and b.env_overrides == {}
+    b.plant["actuator.file"] = "changed.toml"  # each budget owns its dicts
+    assert Budget().plant["actuator.file"] == "plant_hidden_effects.toml" and PLANT["actuator.file"] == (
+        "plant_hidden_effects.toml")
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -106,6 +110,8 @@ def test_worker_arguments_round_trip(tmp_path):
     (["--only", "biped_jump", "5", "--budget_json", Budget(seeds=(1,)).to_json()], "seed 5 is not among"),
     (["--only", "biped_jump", "1"], "--only needs --budget_json"),
     (["--only", "biped_jump", "1", "--budget_json", '{"iterations": 3, "colour": 1}'], "unexpected keyword"),
+    (["--set", "sim.dt=0.004"], "'sim.dt'"),  # renamed sim.physics_dt
+    (["--set", "sim.physics_dt"], "expected <section>.<key>=VALUE"),
 ])
 def test_bad_arguments_fail_with_one_line(argv, message, capsys, tmp_path):
     with pytest.raises(SystemExit) as exc:

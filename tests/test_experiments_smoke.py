@@ -1,14 +1,31 @@
 """The experiments pipeline on a tiny CPU budget: 3 tasks trained, evaluated on model and plant,
-report written with every table and figure; the plant really differs from the model."""
+report written with every table and figure; the plant really differs from the model.
+
+Every policy must fit the plant's env (same observation widths as its training env, whatever the
+chain model: the critic's actuator_params term covers the robot's tendon joints in both).
+"""
 
 import json
 
 import pytest
 
-from legged_tendon.studies.experiments import PLANT, REPORT_METRICS, TASKS, Budget, run_experiments
+from legged_tendon.studies.budget import PLANT, REPORT_METRICS, TASKS, Budget
+from legged_tendon.studies.experiments import run_experiments
 from legged_tendon.studies.results_report import summary, write_report
 
 pytestmark = pytest.mark.slow
+
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_every_policy_fits_the_plant_env(task):
+    from legged_tendon.envs.registry import make_env
+
+    widths = []
+    for over in ({}, PLANT):
+        env, _ = make_env(task, {"env.num_envs": 1, **over}, device="cpu")
+        widths.append({g: int(v.shape[1]) for g, v in env.get_observations().items()})
+    assert widths[0] == widths[1]
 
 
 @pytest.fixture(scope="module")
@@ -49,5 +66,20 @@ def test_report_has_tables_claims_and_figures(results):
 def test_plant_preset_is_documented_in_report(results):
     out, res = results
     text = write_report(res, out / "r2.md", "cmd", "hw").read_text()
-    for k in PLANT:
-        assert k in text
+    for k, v in PLANT.items():
+        assert f"`{k}={v}`" in text
+    assert res["budget"]["plant"] == PLANT
+
+
+def test_every_unit_trained_on_its_own_model(results):
+    """Training used each task's own actuator model (no plant file); the plant only in evaluation."""
+    _, res = results
+    from pathlib import Path
+
+    models = {}
+    for r in res["runs"].values():
+        env_cfg = json.loads((Path(r["run_dir"]) / "env_cfg.json").read_text())
+        assert env_cfg["actuator"]["file"] is None, r["task"]
+        models[r["task"]] = env_cfg["actuator"]["model"]
+        assert r["iterations"] == 1
+    assert models["biped_jump"] == "coupled" and models["biped_jump_direct"] == "direct"

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from legged_tendon.rl import results_report as rr
-from legged_tendon.studies.experiments import REPORT_METRICS, TASKS
+from legged_tendon.studies import results_report as rr
+from legged_tendon.studies.budget import PLANT, REPORT_METRICS, TASKS
 
 
 def _results(apex: dict[str, list[float]]) -> dict:
@@ -24,7 +24,7 @@ def _results(apex: dict[str, list[float]]) -> dict:
     n = len(next(iter(apex.values())))
     return {"runs": runs, "wall_clock_s": 60.0, "figures": {"fig": "img/f.png"},
             "budget": {"iterations": 10, "num_envs": 4, "seeds": list(range(1, n + 1)), "eval_envs": 2,
-                       "eval_seconds": 1.0, "plant": {"friction": 0.1}, "max_time_s": None}}
+                       "eval_seconds": 1.0, "plant": dict(PLANT), "max_time_s": None}}
 
 
 @pytest.mark.parametrize("a,b,n,lower,expected", [
@@ -67,6 +67,7 @@ def test_rerender_cli(tmp_path: Path, capsys):
     text = (tmp_path / "results.md").read_text()
     assert "Command: `python x.py --seeds 1`" in text and "Hardware: test box" in text
     assert "1 seed: no seed spread" in text
+    assert "`actuator.file=plant_hidden_effects.toml`" in text  # the plant is named in the report
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"runs": {}}))
     assert rr.main([str(bad)]) == 2

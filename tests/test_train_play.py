@@ -90,8 +90,6 @@ def test_saved_configs(run_dir):
     assert args["seed"] == SEED and args["num_envs"] == NUM_ENVS and args["resume_from"] is None
 
 
-@pytest.mark.xfail(strict=True, reason="library bug: scripts/train.py records sys.argv[1:] in args.json, not the "
-                                       "argv given to main(argv)")
 def test_args_json_records_the_command_line(run_dir, log_root):
     args = json.loads((run_dir / "args.json").read_text())
     assert args["argv"] == TRAIN_ARGV + ["--log_root", str(log_root)]

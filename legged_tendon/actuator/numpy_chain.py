@@ -43,6 +43,7 @@ from legged_tendon.kernels import error_model_ref as er
 from legged_tendon.kernels import torque_bound_ref as tb
 
 OUTPUTS = ("tau_m", "tau_j", "enc_err")
+ENCODER_TORQUE = ("previous", "same")
 ELASTIC = ELASTIC_MODES
 
 
@@ -70,6 +71,12 @@ class ChainInputs:
         strength: (D,) motor strength factor (1 = nominal).
         tau_prev0: (D,) applied motor torque before the first sample (None: the first sample's own).
         spec: the actuator spec the constants come from.
+        encoder_torque: which applied torque stretches the tendon in the encoder reading of sample t:
+            "previous" (sample t-1: the simulator's order, at its own step) or "same" (sample t: a robot's
+            encoders and current sensors sampled together, or a simulator log taken every few physics
+            steps, where the previous *physics step* is much closer to sample t than to t-1).
+        tau_enc: (T, D) the applied motor torque each encoder reading reflects, when the log has it (a
+            simulator log's ``x_tau_m_enc``); it replaces ``encoder_torque``'s choice.
     """
 
     dt: float
@@ -94,6 +101,8 @@ class ChainInputs:
     strength: np.ndarray | None = None
     tau_prev0: np.ndarray | None = None
     spec: ActuatorSpec | None = None
+    encoder_torque: str = "previous"
+    tau_enc: np.ndarray | None = None
 
     @property
     def T(self) -> int:
@@ -110,7 +119,8 @@ class ChainInputs:
     @classmethod
     def build(cls, spec: ActuatorSpec | ActuatorParams, *, tau_cmd: np.ndarray, bound: np.ndarray, q: np.ndarray,
               qd: np.ndarray, dt: float, joint_names: Sequence[str] | None = None, elastic: str | None = None,
-              strength: np.ndarray | None = None, tau_prev0: np.ndarray | None = None) -> ChainInputs:
+              strength: np.ndarray | None = None, tau_prev0: np.ndarray | None = None,
+              encoder_torque: str = "previous", tau_enc: np.ndarray | None = None) -> ChainInputs:
         """Inputs from an actuator spec (or a parameter file: the coupled tendon chain) and (T, D) signals.
 
         ``elastic`` None = the spec's convention ("none" for a parameter file). ValueError on
@@ -125,12 +135,16 @@ class ChainInputs:
         elastic = spec.use.elastic if elastic is None else elastic
         if elastic not in ELASTIC:
             raise ValueError(f"elastic: expected one of {ELASTIC}, got {elastic!r}")
+        if encoder_torque not in ENCODER_TORQUE:
+            raise ValueError(f"encoder_torque: expected one of {ENCODER_TORQUE}, got {encoder_torque!r}")
         M = spec.M
         arrs = {n: np.ascontiguousarray(a, dtype=np.float64) for n, a in
                 (("tau_cmd", tau_cmd), ("bound", bound), ("q", q), ("qd", qd))}
         shape = arrs["tau_cmd"].shape
         if len(shape) != 2 or shape[1] != spec.D or shape[0] < 2:
             raise ValueError(f"tau_cmd: expected (T >= 2, {spec.D}) samples, got shape {shape}")
+        if tau_enc is not None:
+            arrs["tau_enc"] = np.ascontiguousarray(tau_enc, dtype=np.float64)
         for n, a in arrs.items():
             if a.shape != shape:
                 raise ValueError(f"{n}: expected shape {shape} like tau_cmd, got {a.shape}")
@@ -148,7 +162,8 @@ class ChainInputs:
                    k=np.asarray(spec.k), lam=lam, peak_m=np.asarray(spec.peak_m),
                    r_m=np.asarray(spec.r_m), tendon=np.asarray(spec.tendon), coupled=spec.coupled, K=spec.K,
                    compliance=comp, elastic=elastic, tau_cmd=arrs["tau_cmd"], bound=arrs["bound"], q=arrs["q"],
-                   qd=arrs["qd"], w_m=w_m, strength=np.asarray(st), tau_prev0=prev0, spec=spec)
+                   qd=arrs["qd"], w_m=w_m, strength=np.asarray(st), tau_prev0=prev0, spec=spec,
+                   encoder_torque=encoder_torque, tau_enc=arrs.get("tau_enc"))
 
     def with_signals(self, **changes: np.ndarray) -> ChainInputs:
         return replace(self, **changes)
@@ -172,6 +187,8 @@ class Signals:
     tau_j_meas: np.ndarray | None = None
     enc: np.ndarray | None = None
     prev0: np.ndarray | None = None
+    enc_same: bool = False
+    enc_meas: np.ndarray | None = None
     _prev: np.ndarray | None = field(default=None, repr=False)
 
     @property
@@ -189,13 +206,22 @@ class Signals:
             self._prev = prev
         return self._prev
 
+    @property
+    def tau_enc(self) -> np.ndarray:
+        """The applied motor torque that stretches the tendon in each encoder reading, (C, T, D): the same
+        sample's or the previous one's (``ChainInputs.encoder_torque``)."""
+        if self.enc_meas is not None:
+            return np.broadcast_to(self.enc_meas[None], self.tau_m.shape)
+        return self.tau_m if self.enc_same else self.tau_m_prev
+
     def outputs(self) -> dict[str, np.ndarray]:
         return {"tau_m": self.tau_m, "tau_j": self.tau_j_meas, "enc_err": self.enc}
 
     def copy_broadcast(self, C: int) -> Signals:
         """A copy with every present array repeated to C candidates."""
         rep = lambda a: None if a is None else np.repeat(a, C, axis=0) if a.shape[0] == 1 else a.copy()
-        return Signals(rep(self.u), rep(self.tau_m), rep(self.tau_j), rep(self.tau_j_meas), rep(self.enc), self.prev0)
+        return Signals(rep(self.u), rep(self.tau_m), rep(self.tau_j), rep(self.tau_j_meas), rep(self.enc), self.prev0,
+                       self.enc_same, self.enc_meas)
 
 
 def leg_map(A: np.ndarray, x: np.ndarray, M: int) -> np.ndarray:
@@ -218,10 +244,12 @@ def _nominal(step: str, sig: Signals, inp: ChainInputs) -> None:
         sig.tau_j = leg_map(inp.A, sig.tau_m, inp.M)
         sig._prev = None
         sig.prev0 = inp.tau_prev0
+        sig.enc_same = inp.encoder_torque == "same"
+        sig.enc_meas = inp.tau_enc
     elif step == "_sensor":
         sig.tau_j_meas = sig.tau_j.copy()
     elif step == "_encoder":
-        sig.enc = sig.tau_m_prev * inp.compliance
+        sig.enc = sig.tau_enc * inp.compliance
 
 
 def run_chain(inp: ChainInputs, instances: Sequence[EffectInstance], thetas: Sequence[np.ndarray] | None = None,
@@ -346,7 +374,8 @@ def chain_step(spec: ActuatorSpec, q: np.ndarray, qd: np.ndarray, actions: np.nd
     return {"q_meas": np.array(q, dtype=np.float64), "qd_meas": np.array(qd, dtype=np.float64), "q_target": q_target, "tau_pd": tau_pd, "m_pos": m_pos, "m_vel": m_vel, "m_target": m_target,
             "enc": m_pos - rigid, "e1": err["e1"], "e2": err["e2"], "dtau_e": err["dtau_e"], "dtau": err["dtau"],
             "tau_cmd": tau_cmd, "u": u, "tau_j_safe": tau_j_safe, "b_j_clip": b_j_clip, "tau_m_bound": tau_m_bound,
-            "tau_m": tau_m, "tau_j": tau_j, "tau_j_meas": tau_j, "penalty": pen}
+            "tau_m": tau_m, "tau_j": tau_j, "tau_j_meas": tau_j, "tau_m_enc": np.array(tau_prev, dtype=np.float64),
+            "penalty": pen}
 
 
 def controller_bound(spec: ActuatorSpec, q: np.ndarray, qd: np.ndarray, m_pos: np.ndarray, tau_prev: np.ndarray,

@@ -35,7 +35,7 @@ from legged_tendon.kernels.transmission import Transmission
 
 # per-sample buffers (N, D) the chain fills; names are the log channels' stems
 BUFFERS = ("q_meas", "qd_meas", "q_target", "tau_pd", "m_pos", "m_vel", "m_target", "enc", "e1", "e2", "dtau_e", "dtau", "tau_cmd",
-           "u", "tau_j_safe", "b_j_clip", "tau_m_bound", "tau_m", "tau_j", "tau_j_meas")
+           "u", "tau_j_safe", "b_j_clip", "tau_m_bound", "tau_m", "tau_j", "tau_j_meas", "tau_m_enc")
 
 
 @wp.func
@@ -134,7 +134,7 @@ def chain_kernel(layout: dict[str, tuple[tuple[Any, int, int], ...]]):
         m_target: wp.array2d(dtype=float), e1: wp.array2d(dtype=float), e2: wp.array2d(dtype=float),
         dtau_e: wp.array2d(dtype=float), dtau: wp.array2d(dtype=float), tau_cmd: wp.array2d(dtype=float),
         tau_j_safe: wp.array2d(dtype=float), b_j_clip: wp.array2d(dtype=float), tau_m_bound: wp.array2d(dtype=float),
-        joint_f: wp.array2d(dtype=float), penalty: wp.array2d(dtype=float),
+        joint_f: wp.array2d(dtype=float), penalty: wp.array2d(dtype=float), tau_m_enc: wp.array2d(dtype=float),
     ):
         env, leg = wp.tid()
         M = ctx.M
@@ -147,6 +147,7 @@ def chain_kernel(layout: dict[str, tuple[tuple[Any, int, int], ...]]):
             qd_meas[env, c] = ctx.qd[env, c]
             ctx.w_m[env, c] = leg_row(a_T, leg, i, ctx.qd, env, M)
             ctx.enc[env, c] = compliance_wp(elastic, stage[i], K[env], ctx.K0, ctx.r_m[c]) * ctx.tau_prev[env, c]
+            tau_m_enc[env, c] = ctx.tau_prev[env, c]  # the torque this encoder reading reflects (for logs)
         for e in range(wp.static(n_en)):
             if wp.static(c_en[e]) // M == leg:
                 wp.static(f_en[e])(ctx, env, leg, wp.static(c_en[e]), wp.static(s_en[e]))
@@ -395,7 +396,7 @@ class WarpChain:
                     BOUND_MODE_IDS[spec.safe_mode], BOUND_MODE_IDS[spec.clip_mode], int(spec.signed_delta),
                     MAPPING_IDS[spec.mapping], float(spec.soft), self.strength, int(spec.apply_err)],
             outputs=[b["qd_meas"], b["q_target"], b["tau_pd"], b["m_pos"], b["m_target"], b["e1"], b["e2"], b["dtau_e"], b["dtau"],
-                     b["tau_cmd"], b["tau_j_safe"], b["b_j_clip"], b["tau_m_bound"], fa, self.penalty],
+                     b["tau_cmd"], b["tau_j_safe"], b["b_j_clip"], b["tau_m_bound"], fa, self.penalty, b["tau_m_enc"]],
             device=dev,
         )
 

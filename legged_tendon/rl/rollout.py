@@ -29,6 +29,7 @@ _CHANNELS: dict[str, Callable] = {
     "tau_m": lambda e: e.act["tau_m"],
     "tau_j": lambda e: e.act["tau_j_meas"],         # the joint-torque sensor's reading (the log is a measurement)
     "x_tau_j_applied": lambda e: e.act["tau_j"],    # the joint torque the physics received
+    "x_tau_m_enc": lambda e: e.act["tau_m_enc"],    # the applied motor torque the logged encoder reading reflects
     "tau_j_safe": lambda e: e.act["tau_j_safe"],
     "tau_m_bound": lambda e: e.act["tau_m_bound"],
     "actions": lambda e: e.actions,

@@ -30,6 +30,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max_time_s", type=float, default=None,
                     help="wall-clock budget of the learning loop, s: stop after the iteration that passes it and "
                          "save a final checkpoint (SIGTERM/Ctrl-C stop the same way)")
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = check_args(ap, ap.parse_args(argv))
     if args.max_time_s is not None and args.max_time_s <= 0:
         ap.error(f"--max_time_s must be > 0 seconds, got {args.max_time_s}")
@@ -44,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     train_task(args.task, device=args.device, num_envs=args.num_envs, seed=args.seed, iterations=args.max_iterations,
                env_overrides=args.env_overrides, train_overrides=args.train_overrides, log_root=log_root,
                run_name=args.run_name, experiment_name=args.experiment_name, resume_from=resume_from,
-               max_time_s=args.max_time_s, distributed=args.distributed, record={"argv": sys.argv[1:]})
+               max_time_s=args.max_time_s, distributed=args.distributed, record={"argv": argv})
     return 0
 
 

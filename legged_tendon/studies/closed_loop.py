@@ -70,7 +70,7 @@ from legged_tendon.sysid.workflow import LoopResult, run_loop, trusted_instances
 INVALID = REPLAY_INVALID
 # channels copied from the rollout unchanged (commands, the controller's own numbers, base states)
 PASS_THROUGH = ("m_target", "q_target", "tau_cmd", "tau_j_safe", "tau_m_bound", "actions", "base_pos", "base_quat",
-                "base_lin_vel", "base_ang_vel", "foot_force", "contact", "x_foot_z")
+                "base_lin_vel", "base_ang_vel", "foot_force", "contact", "x_foot_z", "x_tau_m_enc")
 
 
 # ---------------------------------------------------------------------------------------- (a) the log

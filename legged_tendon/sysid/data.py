@@ -28,7 +28,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy.signal import savgol_filter
 
-from legged_tendon.actuator.numpy_chain import ELASTIC, OUTPUTS, ChainInputs, controller_bound, workbench_spec
+from legged_tendon.actuator.numpy_chain import ELASTIC, ENCODER_TORQUE, OUTPUTS, ChainInputs, controller_bound, workbench_spec
 from legged_tendon.assets.actuator_params import ActuatorParams
 from legged_tendon.kernels.transmission_ref import joint_to_motor_pos
 from legged_tendon.measurements import CTRL_Q, CTRL_QD, REPLAY_INVALID, Log, LogError, validate_log
@@ -55,6 +55,9 @@ class ReplayConfig:
         block_s: block length of the split, s.
         sg_window_s: Savitzky-Golay window for the offline velocity, s.
         channels: output channels to use when present (subset of tau_m, tau_j, enc_err).
+        encoder_torque: which logged sample's torque stretches the tendon in an encoder reading: "same"
+            (default: encoders and torque sensed together, and simulator logs taken every few physics
+            steps) or "previous" (a log at the simulator's own physics step).
     """
 
     velocity: str | None = None
@@ -65,8 +68,11 @@ class ReplayConfig:
     block_s: float = 0.25
     sg_window_s: float = 0.02
     channels: tuple[str, ...] = OUTPUTS
+    encoder_torque: str = "same"
 
     def __post_init__(self) -> None:
+        if self.encoder_torque not in ENCODER_TORQUE:
+            raise ValueError(f"encoder_torque: expected one of {ENCODER_TORQUE}, got {self.encoder_torque!r}")
         if self.velocity is not None and self.velocity not in VELOCITY:
             raise ValueError(f"velocity: expected one of {VELOCITY}, got {self.velocity!r}")
         if self.elastic is not None and self.elastic not in ELASTIC:
@@ -205,7 +211,8 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
     q, qd = state_estimate(q_meas, qd_meas, dt, config)
     clip = log["tau_m_bound"] if view and "tau_m_bound" in log else bound["tau_m_bound"]
     inputs = ChainInputs.build(spec, tau_cmd=raw["tau_cmd"], bound=clip, q=q, qd=qd, dt=dt,
-                               joint_names=log.joint_names, elastic=elastic)
+                               joint_names=log.joint_names, elastic=elastic, encoder_torque=config.encoder_torque,
+                               tau_enc=log["x_tau_m_enc"] if "x_tau_m_enc" in log else None)
     measured: dict[str, np.ndarray] = {}
     for c in outs:
         if c == "enc_err":
@@ -306,5 +313,6 @@ def perturbed(data: ReplayData, rng: np.random.Generator, scale: float = 1.0, wi
     cfg = data.config if window == 1.0 else replace(data.config, sg_window_s=data.config.sg_window_s * window)
     q, qd = state_estimate(q_meas, qd_meas, data.inputs.dt, cfg)
     inputs = ChainInputs.build(data.inputs.spec, tau_cmd=data.inputs.tau_cmd, bound=data.inputs.bound, q=q, qd=qd,
-                               dt=data.inputs.dt, joint_names=data.joint_names, elastic=data.inputs.elastic)
+                               dt=data.inputs.dt, joint_names=data.joint_names, elastic=data.inputs.elastic,
+                               encoder_torque=data.inputs.encoder_torque, tau_enc=data.inputs.tau_enc)
     return replace(data, inputs=inputs, q_meas=q_meas, qd_meas=qd_meas)

@@ -152,7 +152,8 @@ def generate(params: ActuatorParams, robot: RobotParams, hidden: Sequence[Hidden
     A = params.torque_map()
     peak = np.tile(params.peak_torque, L)
     spec = workbench_spec(params, names, config.elastic)
-    inputs = ChainInputs.build(spec, tau_cmd=tau_cmd, bound=np.tile(peak, (T, 1)), q=q, qd=qd, dt=dt)
+    inputs = ChainInputs.build(spec, tau_cmd=tau_cmd, bound=np.tile(peak, (T, 1)), q=q, qd=qd, dt=dt,
+                               encoder_torque="same")
     floor = noise_floor(config.sensors, params, L)
     nominal_out, _ = run_chain(inputs, [])
     instances = resolve_hidden(hidden, inputs, rng)

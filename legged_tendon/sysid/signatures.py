@@ -244,7 +244,7 @@ def _tendon_stiffness(view: ResidualView, joint: int) -> Evidence | None:
     if not view.has("enc_err"):
         return None
     r = view.r("enc_err", joint)
-    tau = view.x(view.signals.tau_m_prev, joint)
+    tau = view.x(view.signals.tau_enc, joint)
     slope = float(regress(r, [tau, np.ones_like(tau)])[0])
     nominal = 1.0 / (view.inputs.K * view.inputs.r_m[joint] ** 2)
     text = (f"encoder residual of motor {view.inputs.joint_names[joint]} is proportional to its torque: "
@@ -259,7 +259,7 @@ def _tendon_slack(view: ResidualView, joint: int) -> Evidence | None:
     if not view.has("enc_err"):
         return None
     r = view.r("enc_err", joint)
-    tau = view.x(view.signals.tau_m_prev, joint)
+    tau = view.x(view.signals.tau_enc, joint)
     step = float(np.mean(r[tau > 0]) - np.mean(r[tau < 0])) if (tau > 0).any() and (tau < 0).any() else 0.0
     text = (f"encoder residual of motor {view.inputs.joint_names[joint]} steps by {step:+.3g} rad where the "
             "torque changes sign (slack gives a positive step)")

@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -31,7 +31,7 @@ from legged_tendon.sysid.compare import CompareResult, compare_prediction
 from legged_tendon.sysid.diagnose import Diagnosis, affected_columns, diagnose, profile_test, quick_fit, score_test
 from legged_tendon.sysid.generate import joint_index
 from legged_tendon.sysid.metrics import fit_percent, information_criteria
-from legged_tendon.sysid.model import Model, Objective, usable_columns
+from legged_tendon.sysid.model import Model, Objective, estimate_sigma, usable_columns
 from legged_tendon.sysid.problem import Problem
 from legged_tendon.sysid.refit import FitResult, refit
 from legged_tendon.sysid.replay import prediction_of
@@ -114,6 +114,42 @@ def evaluate_step(model: Model, label: str, fit: FitResult | None = None) -> Lad
     pred = model.outputs()
     fits = {c: fit_percent(data.measured[c][data.held], pred[c][data.held]) for c in data.measured}
     return LadderStep(label, model.instances, k, rss_t, rss_h, tr.size, he.size, fits, aic, bic, fit=fit)
+
+
+NOISE_RESCALE = 0.9   # re-scale the noise when a column's estimate falls below this share of the one in use
+
+
+def rescaled_noise(model: Model) -> Model | None:
+    """The model on the same log with noise scales re-estimated from its own residual, or None if no
+    column's estimate fell below ``NOISE_RESCALE`` times the scale in use.
+
+    The scales start from the nominal chain's residual; a large, rough model error (a 20 ms delay in a
+    50 Hz log) inflates the third-difference estimate. Once an effect has removed it, the residual shows
+    the noise. Scales only ever fall (each is the minimum of the old and the new estimate), and a column
+    without signal stays unused."""
+    data = model.data
+    new = estimate_sigma(data, model.residual())
+    sigma, changed = {}, False
+    for c, old in data.sigma.items():
+        s = np.where(np.isfinite(old), np.minimum(old, new[c]), old)
+        changed |= bool(np.any(np.isfinite(old) & (s < NOISE_RESCALE * old)))
+        sigma[c] = s
+    if not changed:
+        return None
+    return Model(replace(data, sigma=sigma), model.instances)
+
+
+def _restated(ladder: list[LadderStep], nominal: Model) -> None:
+    """Re-evaluate every ladder step under the final noise scales (in place; flags and notes kept)."""
+    prev = None
+    for i, st in enumerate(ladder):
+        new = evaluate_step(nominal.with_instances(st.instances), st.label, st.fit)
+        new.accepted, new.structure_share, new.note = st.accepted, st.structure_share, st.note
+        if prev is not None:
+            new.d_aic, new.d_bic = new.aic - prev.aic, new.bic - prev.bic
+        ladder[i] = new
+        if new.accepted:
+            prev = new
 
 
 def accepts(step: LadderStep, current: LadderStep) -> bool:
@@ -250,7 +286,10 @@ def _try_group(nominal: Model, model: Model, group: list, names: Sequence[str], 
 
 
 MIN_EFFECT_SHARE = 0.5   # a library effect must explain this share of the structured residual it touches
-EQUAL_GAIN = 0.1         # two explanations within this relative held-out gain of each other are ambiguous
+EQUAL_RSS = 0.02         # two explanations whose held-out RSS differ by less than this share (plus the noise's
+                         # own fluctuation, 3 sqrt(2 n)) are ambiguous
+MIN_UNSTRUCTURED_GAIN = 0.01  # an effect on columns without visible structure must remove this share of the
+                              # model's held-out RSS
 MAX_CORR = 0.95          # fitted parameters of two effects correlated beyond this are not identified
 
 
@@ -310,7 +349,8 @@ def run_loop(model: Model, *, strategy: str = "single", max_rounds: int | None =
     parameter *and* it explains at least ``min_effect_share`` of the structured residual of the columns it
     touches (``sysid.residual_analysis``): a library effect that only nibbles at a residual the library
     cannot explain is not added. Two candidates on different joints or stages whose held-out gains are
-    within ``EQUAL_GAIN`` of each other are ambiguous: neither is added. The result's verdict says whether
+    whose remaining held-out RSS differ by less than ``EQUAL_RSS`` (plus the noise's own fluctuation) are
+    ambiguous: neither is added. The result's verdict says whether
     the model is done, what is left unexplained (and what it depends on), or what was ambiguous.
 
     Args:
@@ -339,6 +379,7 @@ def run_loop(model: Model, *, strategy: str = "single", max_rounds: int | None =
     initial = compare_prediction(prediction_of(model))
     current = evaluate_step(model, "nominal" if not model.instances else "start")
     ladder = [current]
+    ladder_data = model.data
     iterations: list[Iteration] = []
     ambiguities: list[Ambiguity] = []
     rounds = limit if limit is not None else SAFETY_ROUNDS
@@ -383,6 +424,10 @@ def run_loop(model: Model, *, strategy: str = "single", max_rounds: int | None =
                 ok = False
                 step.note = (f"explains only {100 * share:.0f} % of the structured residual of the columns it changes "
                              f"(needs {100 * min_effect_share:.0f} %)")
+            elif ok and share is None and current.rss_held - step.rss_held < MIN_UNSTRUCTURED_GAIN * current.rss_held:
+                ok = False
+                step.note = (f"the columns it changes show no structure, and it removes only "
+                             f"{100 * (current.rss_held - step.rss_held) / current.rss_held:.2g} % of the held-out RSS")
             say(f"  held-out RSS {current.rss_held:.4g} -> {step.rss_held:.4g} ({'passes' if ok else 'fails'}"
                 + (f"; {step.note}" if step.note else "") + ")")
             if ok:
@@ -393,7 +438,8 @@ def run_loop(model: Model, *, strategy: str = "single", max_rounds: int | None =
         passing.sort(key=lambda p: -margin(p[1], current))
         best = passing[0]
         gain = lambda st: current.rss_held - st.rss_held
-        rivals = [p for p in passing[1:] if gain(p[1]) >= (1 - EQUAL_GAIN) * gain(best[1])]
+        tol = lambda st: EQUAL_RSS * min(st.rss_held, best[1].rss_held) + 3.0 * math.sqrt(2.0 * st.n_held)
+        rivals = [p for p in passing[1:] if abs(p[1].rss_held - best[1].rss_held) <= tol(p[1])]
         tie = next((p for p in rivals if not _variants(p[2], best[2])), None)
         if tie is not None:
             advice = (f"{best[2][0].effect.excitation} (for {best[2][0].effect.name}), and "
@@ -407,10 +453,21 @@ def run_loop(model: Model, *, strategy: str = "single", max_rounds: int | None =
         model, current = best[0], best[1]
         current.accepted = True
         iteration.accepted = current
+        sharper = rescaled_noise(model)
+        if sharper is not None:
+            say("  noise scales re-estimated from the accepted model's residual (smaller: later tests are sharper)")
+            model, nominal = sharper, Model(sharper.data, ())
+            step = evaluate_step(model, current.label, current.fit)
+            step.accepted, step.structure_share, step.note = True, current.structure_share, current.note
+            step.d_aic, step.d_bic = current.d_aic, current.d_bic
+            ladder[ladder.index(current)] = step
+            iteration.accepted = current = step
     fit = None
     if model.instances:
         fit = refit(nominal, list(model.instances))
         model = model.with_instances(fit.instances)
+    if model.data is not ladder_data:
+        _restated(ladder, Model(model.data, ()))
     final = compare_prediction(prediction_of(model))
     ra_final = analyse(model)
     verdict = _verdict(status, reason, ra_final, ambiguities, unidentified(fit, names), model)

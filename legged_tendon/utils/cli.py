@@ -55,6 +55,15 @@ def parse_overrides(items: list[str]) -> tuple[dict, dict]:
     return env, train
 
 
+def _strip_repeated_path(msg: str) -> str:
+    """'actuator.file P: P: reason' -> 'P: reason' (the loader already names the file)."""
+    parts = msg.split(": ")
+    for i in range(len(parts) - 1):
+        if parts[i].endswith(parts[i + 1]) or parts[i].split(" ")[-1] == parts[i + 1]:
+            return ": ".join(parts[i + 1:])
+    return msg
+
+
 def check_args(ap: argparse.ArgumentParser, args: argparse.Namespace) -> argparse.Namespace:
     """Validate arguments (exits with a one-line error) and pick the device."""
     if args.task not in task_names():
@@ -65,23 +74,28 @@ def check_args(ap: argparse.ArgumentParser, args: argparse.Namespace) -> argpars
             ap.error(f"--{name} must be >= 1, got {v}")
     try:
         args.env_overrides, args.train_overrides = parse_overrides(getattr(args, "set", []) or [])
-        if getattr(args, "actuators", None):
-            args.env_overrides["actuator.file"] = args.actuators
         task = get_task(args.task)
         env_cfg = resolve(task.env_cfg, args.env_overrides)  # unknown keys fail here, before anything is built
-        RobotSetup.from_cfg(env_cfg)  # a bad actuator file or effect fails here too
         resolve(task.train_cfg, args.train_overrides)
     except (ValueError, ConfigError) as exc:
         ap.error(f"--set: {exc}" if not str(exc).startswith("--set") else str(exc))
+    if getattr(args, "actuators", None):
+        args.env_overrides["actuator.file"] = args.actuators
+        env_cfg = resolve(task.env_cfg, args.env_overrides)
+    try:
+        RobotSetup.from_cfg(env_cfg)  # a bad actuator file or effect fails here too
+    except (ValueError, ConfigError) as exc:
+        where = "--actuators" if getattr(args, "actuators", None) else "actuator file"
+        ap.error(f"{where}: {_strip_repeated_path(str(exc))}")
     if args.device is None:
         args.device = "cuda:0" if torch.cuda.is_available() else "cpu"
         if args.device == "cpu":
             warnings.warn("no CUDA device: running on the CPU with few environments (slow; use a GPU for real training)",
                           stacklevel=2)
-            if args.num_envs is None:
-                args.num_envs = CPU_DEFAULT_ENVS
     elif args.device != "cpu" and not re.fullmatch(r"cuda(:\d+)?", args.device):
         ap.error(f"--device must be 'cpu' or 'cuda[:N]', got {args.device!r}")
     elif args.device.startswith("cuda") and not torch.cuda.is_available():
         ap.error(f"--device {args.device}: CUDA is not available on this machine")
+    if args.device == "cpu" and args.num_envs is None:
+        args.num_envs = CPU_DEFAULT_ENVS
     return args

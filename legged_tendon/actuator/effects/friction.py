@@ -12,7 +12,8 @@ from legged_tendon.actuator.effects.context import ChainCtx, wp_smooth_sign
 @wp.func
 def coulomb_viscous_wp(c: ChainCtx, env: int, leg: int, col: int, slot: int):
     v = c.qd[env, col]
-    c.tau_j[env, col] = c.tau_j[env, col] - c.theta[env, slot, 0] * wp_smooth_sign(v) - c.theta[env, slot, 1] * v
+    c.tau_j[env, col] = c.tau_j[env, col] - c.theta[env, slot, 0] * wp.tanh(v / c.theta[env, slot, 2]) \
+        - c.theta[env, slot, 1] * v
 
 
 @wp.func
@@ -34,16 +35,19 @@ class CoulombViscous(Effect):
     stages = ("joint",)
     index = "joint"
     params = (Param("F_c", "N*m", 0.0, 30.0, 0.0, ((1.0, 3.0),), doc="Coulomb friction torque"),
-              Param("b", "N*m*s/rad", 0.0, 10.0, 0.0, ((0.2, 0.8),), doc="viscous coefficient"))
+              Param("b", "N*m*s/rad", 0.0, 10.0, 0.0, ((0.2, 0.8),), doc="viscous coefficient"),
+              Param("v_c", "rad/s", 0.005, 0.5, SIGN_VELOCITY, ((0.02, 0.08),), nuisance=True,
+                    doc="width of the pre-sliding regime"))
     channels = ("tau_j",)
-    description = ("Dry and viscous friction at the joint: tau_j' = tau_j - F_c sgn(qd) - b qd, "
-                   f"sgn(v) = tanh(v / {SIGN_VELOCITY:g} rad/s).")
+    description = ("Dry and viscous friction at the joint: tau_j' = tau_j - F_c tanh(qd / v_c) - b qd; v_c, the "
+                   "velocity over which the friction switches sign (pre-sliding; real joints do not switch "
+                   f"instantly), is fitted (default {SIGN_VELOCITY:g} rad/s).")
     excitation = "slow motion through zero velocity at several speeds"
     warp = {"joint": coulomb_viscous_wp}
 
     def apply(self, stage, sig, theta, joint, inputs):
         qd = inputs.qd[None, :, joint]
-        sig.tau_j[:, :, joint] -= theta[:, 0][:, None] * smooth_sign(qd) + theta[:, 1][:, None] * qd
+        sig.tau_j[:, :, joint] -= theta[:, 0][:, None] * np.tanh(qd / theta[:, 2][:, None]) + theta[:, 1][:, None] * qd
 
 
 class Stribeck(Effect):

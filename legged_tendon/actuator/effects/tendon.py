@@ -67,7 +67,7 @@ class TendonStiffness(Effect):
 
     def apply(self, stage, sig, theta, joint, inputs):
         c = (1.0 / theta[:, 0][:, None] - 1.0) / (inputs.K * inputs.r_m[joint] ** 2)
-        sig.enc[:, :, joint] += c * sig.tau_m_prev[:, :, joint]
+        sig.enc[:, :, joint] += c * sig.tau_enc[:, :, joint]
 
 
 
@@ -92,7 +92,7 @@ class TendonSlack(Effect):
     def apply(self, stage, sig, theta, joint, inputs):
         tw = SLACK_WIDTH * inputs.peak_m[joint]
         amp = theta[:, 0][:, None] / inputs.r_m[joint]
-        sig.enc[:, :, joint] += amp * np.tanh(sig.tau_m_prev[:, :, joint] / tw)
+        sig.enc[:, :, joint] += amp * np.tanh(sig.tau_enc[:, :, joint] / tw)
 
 
 

@@ -8,7 +8,11 @@ subclass that overrides a few values. ``resolve(cls, overrides)`` turns the clas
   the open sections named in ``OPEN_SECTIONS`` (e.g. reward scales, whose names are checked against
   the environment's ``_reward_<name>`` methods instead), and new top-level sections that the class
   declares in ``extra_sections``;
-* every override key (``"env.num_envs"``) names an existing entry.
+* every override key (``"env.num_envs"``) names an existing entry;
+* every value has the type of the schema root's default (an int stays an int: 2.0 becomes 2, 2.5 is
+  rejected; an int given for a float becomes a float; bools, strings and tuples must match), numbers
+  are finite, and open-section entries (reward scales, observation scales, gains) are finite numbers.
+  A default of ``None`` accepts any value (numbers still finite).
 
 The class attributes themselves are never modified.
 """
@@ -17,6 +21,7 @@ from __future__ import annotations
 
 import copy
 import inspect
+import math
 from typing import Any, Iterable, Mapping
 
 OPEN_SECTIONS = ("rewards.scales", "observations.scales", "observations.noise", "control.stiffness", "control.damping")
@@ -147,13 +152,85 @@ def _apply_override(data: dict[str, Any], key: str, value: Any) -> None:
     node[leaf] = copy.deepcopy(value)
 
 
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _kind(v: Any) -> str:
+    return "a bool" if isinstance(v, bool) else "an integer" if isinstance(v, int) else "a number" if \
+        isinstance(v, float) else "a string" if isinstance(v, str) else "a list" if isinstance(v, (list, tuple)) \
+        else type(v).__name__
+
+
+def _check_value(path: str, v: Any, ref: Any) -> Any:
+    """``v`` checked (and int/float-normalised) against the default ``ref``; ConfigError names the key."""
+    if _is_number(v) and not math.isfinite(v):
+        raise ConfigError(f"{path}: expected a finite value, got {v!r}")
+    if ref is None:
+        if isinstance(v, (list, tuple)):
+            return [_check_value(f"{path}[{i}]", x, None) for i, x in enumerate(v)]
+        return v
+    if isinstance(ref, bool):
+        if not isinstance(v, bool):
+            raise ConfigError(f"{path}: expected a bool (True/False), got {_kind(v)} {v!r}")
+        return v
+    if isinstance(ref, int):
+        if isinstance(v, float) and v.is_integer():
+            return int(v)
+        if not _is_number(v) or not isinstance(v, int):
+            raise ConfigError(f"{path}: expected an integer, got {_kind(v)} {v!r}")
+        return v
+    if isinstance(ref, float):
+        if not _is_number(v):
+            raise ConfigError(f"{path}: expected a number, got {_kind(v)} {v!r}")
+        return float(v)
+    if isinstance(ref, str):
+        if not isinstance(v, str):
+            raise ConfigError(f"{path}: expected a string, got {_kind(v)} {v!r}")
+        return v
+    if isinstance(ref, (list, tuple)):
+        if not isinstance(v, (list, tuple)):
+            raise ConfigError(f"{path}: expected a list, got {_kind(v)} {v!r}")
+        kinds = {type(x) for x in ref}
+        elem = ref[0] if len(kinds) == 1 and ref and not isinstance(ref[0], (list, tuple, dict)) else None
+        if elem is not None and isinstance(elem, float):
+            elem = 0.0
+        return [_check_value(f"{path}[{i}]", x, elem) for i, x in enumerate(v)]
+    return v
+
+
+def _check_open(path: str, v: Any) -> Any:
+    if isinstance(v, (list, tuple)):
+        return [_check_open(f"{path}[{i}]", x) for i, x in enumerate(v)]
+    if not _is_number(v) or not math.isfinite(v):
+        raise ConfigError(f"{path}: expected a finite number, got {_kind(v)} {v!r}")
+    return v
+
+
+def _check_types(data: dict[str, Any], schema: Mapping[str, Any], path: str = "") -> None:
+    for key, v in data.items():
+        p = f"{path}{key}"
+        section = path.rstrip(".")
+        if isinstance(v, dict):
+            _check_types(v, schema.get(key, {}) if isinstance(schema.get(key), Mapping) else {}, f"{p}.")
+        elif section in OPEN_SECTIONS:
+            data[key] = _check_open(p, v)
+        elif key in schema:
+            data[key] = _check_value(p, v, schema[key])
+        else:
+            data[key] = _check_value(p, v, None)
+
+
 def resolve(cls: type, overrides: Mapping[str, Any] | Iterable[tuple[str, Any]] | None = None) -> Cfg:
-    """Validate a config class tree and return it (with dotted-key overrides applied) frozen."""
+    """Validate a config class tree and return it (with dotted-key overrides applied) frozen.
+
+    ConfigError (a ValueError) names the first unknown key, wrong type or non-finite number."""
     check_schema(cls)
     data = class_to_dict(cls)
     items = overrides.items() if isinstance(overrides, Mapping) else (overrides or ())
     for key, value in items:
         _apply_override(data, key, value)
+    _check_types(data, class_to_dict(_schema_root(cls)))
     return Cfg(data)
 
 

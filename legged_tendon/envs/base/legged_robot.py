@@ -196,7 +196,9 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         self._foot_ids = torch.tensor(self.foot_body_ids, dtype=torch.long, device=dev)
         # index tensors used inside the step: no host lists there
         names = self.joint_names
-        tendon = [i for i in range(s.spec.M) if s.spec.tendon[i]]
+        # the robot's tendon joints (from the file, whatever the chain model: the critic's actuator_params term
+        # has the same width for the coupled and the direct model, so policies move between them)
+        tendon = [i for i in range(s.spec.M) if s.spec.params.tendon_stage[i] > 0]
         self.idx = {"hip_roll_yaw": torch.tensor([i for i, nm in enumerate(names) if nm.endswith(("hip_roll", "hip_yaw"))],
                                                  device=dev),
                     "tendon": torch.tensor(tendon, dtype=torch.long, device=dev)}  # tendon joints of the first leg
