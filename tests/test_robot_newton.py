@@ -87,3 +87,19 @@ def test_falls_without_actuator_torque(robot, params, device):
     heights, _ = run(worlds, chain, 1.0, device)
     np.testing.assert_array_equal(chain.buffers["tau_j"].numpy(), 0.0)
     assert np.all(h0 - heights[-1] > 0.1), f"base dropped only {(h0 - heights[-1]).min():.3f} m"
+
+
+@pytest.mark.parametrize("warn", [False, True])
+def test_linesearch_print_is_off_unless_asked(robot, warn):
+    """MuJoCo-Warp's in-kernel 'linesearch iterations limit reached' print is masked out by default (the
+    overflow flag itself is still set per world); SimSettings(warn_linesearch=True) keeps it."""
+    from mujoco_warp import OverflowType
+
+    from legged_tendon.sim.world import RobotWorlds, SimSettings
+
+    default_q = np.array([robot.default_angle(leg, j) for leg in LEG_NAMES for j in JOINT_NAMES])
+    w = RobotWorlds(robot_dir() / f"{robot.name}.xml", 1, default_q, standing_height(robot) + 0.002,
+                    SimSettings(control_dt=DT, substeps=SUBSTEPS, warn_linesearch=warn), device="cpu")
+    mask = int(w.solver.mjw_model.opt.warn_overflow)
+    assert bool(mask & int(OverflowType.LS_ITERATIONS)) is warn
+    assert mask & int(OverflowType.NEFC)  # the other overflow warnings stay on

@@ -9,7 +9,7 @@ from pathlib import Path
 from legged_tendon.envs.base.config import resolve
 from legged_tendon.envs.registry import get_task
 from legged_tendon.measurements import write_log
-from legged_tendon.rl.export import check_onnx, export_policy
+from legged_tendon.rl.export import check_onnx, export_policy, policy_metadata
 from legged_tendon.rl.figures import rollouts_figure
 from legged_tendon.rl.metrics import format_metrics, jump_metrics
 from legged_tendon.rl.rollout import record
@@ -64,7 +64,7 @@ def play(args: argparse.Namespace, log_root: Path | None = None) -> dict:
     print(format_metrics(metrics))
     out = Path(args.export_dir) if args.export_dir else run_dir / "exported"
     out.mkdir(parents=True, exist_ok=True)
-    paths = export_policy(runner, out)
+    paths = export_policy(runner, out, policy_metadata(env))
     obs_dim = int(env.get_observations()["policy"].shape[1])
     metrics["onnx_max_abs_diff"] = check_onnx(paths["onnx"], paths["jit"], obs_dim)
     print(f"[play] exported {paths['jit'].name}, {paths['onnx'].name} (onnx vs torch max |diff| "

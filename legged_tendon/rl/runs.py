@@ -9,12 +9,12 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-from legged_tendon import LOGS_DIR
+from legged_tendon import default_log_root
 
 
 def new_run_dir(experiment: str, run_name: str = "", root: Path | None = None) -> Path:
     """Create logs/<experiment>/<YYYY-mm-dd_HH-MM-SS>[_<run_name>] (unique)."""
-    root = Path(root or LOGS_DIR) / experiment
+    root = Path(root or default_log_root()) / experiment
     stamp = datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
     name = f"{stamp}_{run_name}" if run_name else stamp
     path = root / name
@@ -38,7 +38,7 @@ _MODEL_RE = re.compile(r"model_(\d+)\.pt$")
 
 def find_run(experiment: str, load_run: str | None = None, root: Path | None = None) -> Path:
     """The run folder to resume/play: ``load_run`` (name or path) or the newest by modification time."""
-    base = Path(root or LOGS_DIR) / experiment
+    base = Path(root or default_log_root()) / experiment
     if load_run:
         p = Path(load_run)
         cand = p if p.is_dir() else base / load_run

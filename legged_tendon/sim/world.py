@@ -34,6 +34,10 @@ class SimSettings:
         njmax, nconmax: MuJoCo constraint/contact capacity per world.
         cone: "pyramidal" or "elliptic" friction cone.
         integrator: MuJoCo integrator ("implicitfast", "euler").
+        warn_linesearch: let MuJoCo-Warp print "linesearch iterations limit reached" from inside its kernel.
+            Off by default: with ls_iterations = 10 a few worlds hit the limit on hard contact steps and the
+            solver goes on with the best step found (the world's overflow flag is still set in
+            ``solver.mjw_data``); the print carries no world id and floods long runs.
     """
 
     control_dt: float = 0.02
@@ -45,6 +49,7 @@ class SimSettings:
     nconmax: int = 40
     cone: str = "pyramidal"
     integrator: str = "implicitfast"
+    warn_linesearch: bool = False
 
     def __post_init__(self) -> None:
         if self.solver not in SOLVERS:
@@ -146,9 +151,15 @@ class RobotWorlds:
         s = self.settings
         solvers = self.newton.solvers
         if s.solver == "mujoco":
-            return solvers.SolverMuJoCo(self.model, solver="newton", integrator=s.integrator, cone=s.cone,
-                                        iterations=s.iterations, ls_iterations=s.ls_iterations, njmax=s.njmax,
-                                        nconmax=s.nconmax)
+            solver = solvers.SolverMuJoCo(self.model, solver="newton", integrator=s.integrator, cone=s.cone,
+                                          iterations=s.iterations, ls_iterations=s.ls_iterations, njmax=s.njmax,
+                                          nconmax=s.nconmax)
+            mjw = getattr(solver, "mjw_model", None)
+            if mjw is not None and not s.warn_linesearch:
+                from mujoco_warp import OverflowType  # the kernels read the mask when they are built (first step)
+
+                mjw.opt.warn_overflow = int(mjw.opt.warn_overflow) & ~int(OverflowType.LS_ITERATIONS)
+            return solver
         if s.solver == "featherstone":
             return solvers.SolverFeatherstone(self.model)
         return solvers.SolverXPBD(self.model)
