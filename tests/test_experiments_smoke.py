@@ -41,7 +41,9 @@ def test_every_task_trained_and_evaluated(results):
     for r in res["runs"].values():
         for where in ("model", "plant"):
             assert set(REPORT_METRICS) <= set(r[where])
-    assert json.loads((out / "results.json").read_text())["budget"]["iterations"] == 1
+    saved = json.loads((out / "results.json").read_text())
+    assert saved["budget"]["iterations"] == 1
+    assert {"command", "hardware", "packages", "git_commit", "date"} <= set(saved["provenance"])
 
 
 def test_plant_changes_the_dynamics(results):

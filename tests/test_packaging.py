@@ -46,14 +46,14 @@ def test_installed_wheel_trains_from_another_directory(wheel, tmp_path):
             "sys.exit(main(['--device', 'cpu', '--num_envs', '2', '--max_iterations', '1', "
             "'--set', 'train.runner.num_steps_per_env=4']))")
     r = subprocess.run([sys.executable, "-c", code, str(site)], cwd=work, env=env, capture_output=True, text=True,
-                       timeout=600)
+                       check=False, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     runs = list((work / "logs").glob("*/*/model_*.pt"))
     assert runs, f"no checkpoint under {work / 'logs'}: {r.stdout[-2000:]}"
     # the environment variable moves the log root
     root = tmp_path / "elsewhere"
     r = subprocess.run([sys.executable, "-c", code, str(site)], cwd=work, env={**env, LOG_ENV: str(root)},
-                       capture_output=True, text=True, timeout=600)
+                       capture_output=True, text=True, check=False, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     assert list(root.glob("*/*/model_*.pt"))
 

@@ -14,7 +14,8 @@ from legged_tendon.rl.figures import rollouts_figure
 from legged_tendon.rl.metrics import format_metrics, jump_metrics
 from legged_tendon.rl.rollout import record
 from legged_tendon.rl.runner import Runner
-from legged_tendon.rl.runs import find_checkpoint, find_run, write_json_atomic
+from legged_tendon.rl.runs import (CheckpointError, clean_stray_tmp, find_checkpoint, find_run, load_checkpoint,
+                                  write_json_atomic)
 
 
 def eval_overrides(num_envs: int, nominal: bool) -> dict:
@@ -32,7 +33,12 @@ def load_policy(task_name: str, run_dir: Path, ckpt: Path, env, device: str):
     """Runner with the run's saved train config and the checkpoint loaded; returns (runner, policy)."""
     train_cfg = json.loads((run_dir / "train_cfg.json").read_text())
     runner = Runner(env, train_cfg, log_dir=None, device=device)
-    runner.load(str(ckpt), map_location=device)
+    try:
+        runner.load(str(ckpt), map_location=device)
+    except Exception as exc:
+        load_checkpoint(ckpt)  # a cut or corrupt file: CheckpointError naming it
+        raise CheckpointError(f"{ckpt}: does not fit this task's networks/config: "
+                              f"{' '.join(str(exc).split())[:200]}") from None
     return runner, runner.get_inference_policy(device)
 
 
@@ -55,7 +61,8 @@ def play(args: argparse.Namespace, log_root: Path | None = None) -> dict:
     train_cfg = resolve(task.train_cfg)
     experiment = args.experiment_name or train_cfg.runner.experiment_name
     run_dir = find_run(experiment, args.load_run, log_root)
-    ckpt = find_checkpoint(run_dir, args.checkpoint)
+    clean_stray_tmp(run_dir)  # temporaries of interrupted checkpoint writes (a live writer's are kept)
+    ckpt = find_checkpoint(run_dir, args.checkpoint)  # the newest intact one; a bad one is skipped with a warning
     num_envs = args.num_envs or (64 if args.device.startswith("cuda") else 16)
     print(f"[play] {ckpt} on {num_envs} envs for {args.seconds} s")
     overrides = {**(getattr(args, "env_overrides", {}) or {}), **eval_overrides(num_envs, args.nominal)}

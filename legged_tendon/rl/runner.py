@@ -1,5 +1,5 @@
-"""OnPolicyRunner with atomic checkpoints (temp file + rename), a wall-clock budget and a clean stop on
-SIGTERM/SIGINT (a final checkpoint is written), and the resolved configs saved."""
+"""OnPolicyRunner with atomic checkpoints (temp file + fsync + rename), a wall-clock budget and a clean stop on
+SIGTERM/SIGINT (a final checkpoint is written), the env's counters in tensorboard, and the resolved configs saved."""
 
 from __future__ import annotations
 
@@ -12,7 +12,15 @@ from pathlib import Path
 import torch
 from rsl_rl.runners import OnPolicyRunner
 
-from legged_tendon.rl.runs import write_json_atomic
+from legged_tendon.rl.runs import publish, tmp_path, write_json_atomic
+
+
+def merge_log_extras(extras):
+    """``extras`` with its ``"log"`` entries added to ``"episode"`` (a new dict; the env's dicts are not
+    modified), or ``extras`` itself when it is not an env's extras dict with both."""
+    if isinstance(extras, dict) and isinstance(extras.get("episode"), dict) and isinstance(extras.get("log"), dict):
+        return {**extras, "episode": {**extras["episode"], **extras["log"]}}
+    return extras
 
 
 class _StopTraining(Exception):
@@ -26,6 +34,14 @@ class Runner(OnPolicyRunner):
     SIGTERM/SIGINT (``timeout``, a cluster's pre-emption notice, Ctrl-C)."""
 
     stop_reason: str | None = None
+
+    def __init__(self, env, train_cfg: dict, log_dir: str | None = None, device: str = "cpu") -> None:
+        super().__init__(env, train_cfg, log_dir, device=device)
+        # rsl-rl-lib logs only one of the env's two log dicts (extras["episode"], else extras["log"]); the env
+        # keeps its counters (bad-state resets, non-finite actions) in "log", so the logger is handed both
+        process = self.logger.process_env_step
+        self.logger.process_env_step = lambda *a, **k: process(*(merge_log_extras(x) for x in a),
+                                                               **{n: merge_log_extras(v) for n, v in k.items()})
 
     def learn(self, num_learning_iterations: int, init_at_random_ep_len: bool = False,
               max_time_s: float | None = None) -> None:
@@ -90,12 +106,18 @@ class Runner(OnPolicyRunner):
             dist.init_process_group(backend="gloo", rank=self.gpu_global_rank, world_size=world)
 
     def save(self, path: str, infos: dict | None = None) -> None:
+        """Write the checkpoint to ``<path>.<host>-<pid>.tmp``, flush it to disk, rename it to ``path``: a kill
+        at any moment leaves either the previous state or the whole file (plus at most a stray temporary,
+        which ``runs.clean_stray_tmp`` removes later)."""
         saved = self.alg.save()
         saved["iter"] = self.current_learning_iteration
         saved["infos"] = infos
-        tmp = f"{path}.tmp"
-        torch.save(saved, tmp)
-        os.replace(tmp, path)
+        tmp = tmp_path(path)
+        try:
+            torch.save(saved, tmp)
+            publish(tmp, Path(path))
+        finally:
+            tmp.unlink(missing_ok=True)
         self.logger.save_model(path, self.current_learning_iteration)
 
 

@@ -24,10 +24,13 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--seconds must be > 0, got {args.seconds}")
     from pathlib import Path
 
+    from legged_tendon.envs.base.config import ConfigError
+    from legged_tendon.rl.runs import CheckpointError
+
     try:
         play(args, Path(args.log_root) if args.log_root else None)
-    except FileNotFoundError as exc:
-        print(f"play.py: error: {exc}", file=sys.stderr)
+    except (FileNotFoundError, CheckpointError, ConfigError) as exc:
+        print(f"play.py: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     return 0
 

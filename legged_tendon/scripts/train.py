@@ -2,6 +2,7 @@
 
 On an identified model:  ... --actuators <workbench output>/actuators_fitted.toml
 Time-boxed:  ... --max_time_s 600   (stops after the iteration passing 600 s, final checkpoint saved)
+Resume:  ... --resume [--load_run R] [--checkpoint I] --max_iterations N   (N MORE iterations, into a new run folder)
 Multi-GPU:  torchrun --nproc_per_node=N legged_tendon/scripts/train.py --task=biped_jump --distributed
 """
 
@@ -18,9 +19,9 @@ os.environ.setdefault("NCCL_NVLS_ENABLE", "0")  # never NVLink multicast (can ta
 def main(argv: list[str] | None = None) -> int:
     from pathlib import Path
 
-    from legged_tendon.envs.base.config import resolve
+    from legged_tendon.envs.base.config import ConfigError, resolve
     from legged_tendon.envs.registry import get_task
-    from legged_tendon.rl.runs import find_checkpoint, find_run
+    from legged_tendon.rl.runs import CheckpointError, clean_stray_tmp, find_checkpoint, find_run
     from legged_tendon.rl.train import train_task
     from legged_tendon.utils.cli import base_parser, check_args
 
@@ -39,13 +40,19 @@ def main(argv: list[str] | None = None) -> int:
     if args.resume:
         experiment = args.experiment_name or resolve(get_task(args.task).train_cfg).runner.experiment_name
         try:
-            resume_from = find_checkpoint(find_run(experiment, args.load_run, log_root), args.checkpoint)
-        except FileNotFoundError as exc:
+            run = find_run(experiment, args.load_run, log_root)
+            clean_stray_tmp(run)
+            resume_from = find_checkpoint(run, args.checkpoint)
+        except (FileNotFoundError, CheckpointError) as exc:
             ap.error(f"--resume: {exc}")
-    train_task(args.task, device=args.device, num_envs=args.num_envs, seed=args.seed, iterations=args.max_iterations,
-               env_overrides=args.env_overrides, train_overrides=args.train_overrides, log_root=log_root,
-               run_name=args.run_name, experiment_name=args.experiment_name, resume_from=resume_from,
-               max_time_s=args.max_time_s, distributed=args.distributed, record={"argv": argv})
+    try:
+        train_task(args.task, device=args.device, num_envs=args.num_envs, seed=args.seed,
+                   iterations=args.max_iterations, env_overrides=args.env_overrides,
+                   train_overrides=args.train_overrides, log_root=log_root, run_name=args.run_name,
+                   experiment_name=args.experiment_name, resume_from=resume_from, max_time_s=args.max_time_s,
+                   distributed=args.distributed, record={"argv": argv})
+    except (ConfigError, CheckpointError) as exc:  # found while building (after the argument checks)
+        ap.error(str(exc))
     return 0
 
 

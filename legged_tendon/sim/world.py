@@ -11,9 +11,10 @@ joint_qd = base linear velocity (3, m/s, world frame, COM) + angular velocity (3
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import warp as wp

@@ -26,6 +26,8 @@ from legged_tendon.rl.runs import write_json_atomic
 from legged_tendon.studies.budget import LABELS, TASKS, Budget, merge_units, units
 from legged_tendon.studies.jobs import run_parallel
 from legged_tendon.studies.units import run_unit
+from legged_tendon.utils.eta import Eta
+from legged_tendon.utils.provenance import provenance
 
 
 def run_experiments(b: Budget, out: Path, progress=print, jobs: int = 1) -> dict:
@@ -40,11 +42,16 @@ def run_experiments(b: Budget, out: Path, progress=print, jobs: int = 1) -> dict
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
     if jobs == 1:
-        parts = [run_unit(task, seed, b, out, progress) for task, seed in units(b)]
+        todo = list(units(b))
+        eta, parts = Eta(len(todo)), []
+        for task, seed in todo:
+            parts.append(run_unit(task, seed, b, out, progress))
+            progress(f"[experiments] {task} seed {seed} finished: {eta.step()}")
     else:
         parts = run_parallel(b, out, jobs, progress)
     results, rollouts = merge_units(b, parts)
     results["wall_clock_s"] = time.time() - t0
+    results["provenance"] = provenance(device=b.device)
     fig_dir = out / "img"
     figs = {}
     for base in ("biped_jump_direct", "biped_jump_static"):

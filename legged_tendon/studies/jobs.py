@@ -22,6 +22,7 @@ from pathlib import Path
 
 from legged_tendon.studies.budget import Budget, UnitResult, units
 from legged_tendon.studies.units import run_unit
+from legged_tendon.utils.eta import Eta
 
 
 def part_path(out: Path, task: str, seed: int, suffix: str = ".pkl") -> Path:
@@ -89,6 +90,7 @@ def run_parallel(b: Budget, out: Path, jobs: int, progress: Callable[[str], None
     if not todo:
         return []
     progress(f"[experiments] {total} units on up to {jobs} worker processes")
+    eta = Eta(total)
     for task, seed in todo:
         part_path(out, task, seed).unlink(missing_ok=True)
     part_path(out, *todo[0]).parent.mkdir(parents=True, exist_ok=True)
@@ -138,8 +140,8 @@ def run_parallel(b: Budget, out: Path, jobs: int, progress: Callable[[str], None
                     if proc.returncode != 0:
                         failed.append((task, seed, proc.returncode))
                     with lock:
-                        progress(f"[experiments] {task}/{seed} {'finished' if proc.returncode == 0 else 'FAILED'} "
-                                 f"({total - len(todo) - len(running)}/{total} units done or failed)")
+                        progress(f"[experiments] {task}/{seed} {'finished' if proc.returncode == 0 else 'FAILED'}: "
+                                 f"{eta.step()}")
     finally:
         for proc, _ in running.values():  # only left here if the loop itself raised: stop the workers too
             proc.terminate()

@@ -101,6 +101,14 @@ def training_table(results: dict) -> list[str]:
     return lines + [""]
 
 
+def _code_line(p: dict) -> list[str]:
+    commit = p.get("git_commit") or "not a git checkout"
+    if p.get("git_dirty"):
+        commit += " (with uncommitted changes)"
+    pk = ", ".join(f"{k} {v}" for k, v in p.get("packages", {}).items())
+    return [f"Code: {commit}; Python {p.get('python', '?')}; {pk}; run {p.get('date', '?')}  "]
+
+
 def write_report(results: dict, path: Path, command: str, hardware: str, fig_root: Path | None = None) -> Path:
     """docs/results.md-style Markdown: budget, tables (model, plant, drop), claims, figures. The figure paths
     in ``results["figures"]`` are relative to ``fig_root`` (the experiments folder; default: the report's
@@ -109,6 +117,7 @@ def write_report(results: dict, path: Path, command: str, hardware: str, fig_roo
     b = results["budget"]
     lines = ["# Paper experiments in simulation", "",
              f"Command: `{command}`  ", f"Hardware: {hardware}  ",
+             *(_code_line(results["provenance"]) if "provenance" in results else []),
              f"Budget per policy: {b['iterations']} PPO iterations x {b['num_envs']} envs x 24 steps, seeds "
              f"{b['seeds']}; evaluation {b['eval_envs']} envs x {b['eval_seconds']} s, no noise, no pushes, "
              f"nominal model." + (f" Training time-boxed at {b['max_time_s']:g} s per run (wall clock of the "
@@ -146,8 +155,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=main.__doc__)
     ap.add_argument("results_json", help="<out>/results.json written by legged_tendon/scripts/experiments.py")
     ap.add_argument("--report", default=None, help="Markdown path (default: results.md beside results.json)")
-    ap.add_argument("--command", default="(not recorded)", help="the experiments command to print in the report")
-    ap.add_argument("--hardware", default="(not recorded)", help="the machine to print in the report")
+    ap.add_argument("--command", default=None, help="the experiments command to print (default: results.json's provenance)")
+    ap.add_argument("--hardware", default=None, help="the machine to print (default: results.json's provenance)")
     a = ap.parse_args(argv)
     src = Path(a.results_json)
     try:
@@ -158,7 +167,10 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, ValueError) as exc:
         print(f"results_report: error: {src}: {exc}", file=sys.stderr)
         return 2
-    print(write_report(results, Path(a.report) if a.report else src.with_name("results.md"), a.command, a.hardware,
+    prov = results.get("provenance", {})
+    command = a.command or prov.get("command", "(not recorded)")
+    hardware = a.hardware or prov.get("hardware", "(not recorded)")
+    print(write_report(results, Path(a.report) if a.report else src.with_name("results.md"), command, hardware,
                        fig_root=src.parent))
     return 0
 

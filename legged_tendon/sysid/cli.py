@@ -353,7 +353,8 @@ def cmd_coverage(args) -> int:
     params = load_params(args.robot, args.params)
     robot = load_robot_params(robot_dir(args.robot) / "robot.toml")
     t = time.perf_counter()
-    rows = coverage_study(params, robot, args.effect, args.joint, list(range(args.first_seed, args.first_seed + args.seeds)))
+    rows = coverage_study(params, robot, args.effect, args.joint, list(range(args.first_seed, args.first_seed + args.seeds)),
+                         progress=_progress)
     print(format_coverage(args.effect, rows))
     print(f"({time.perf_counter() - t:.1f} s)")
     return 0

@@ -29,6 +29,7 @@ from legged_tendon.sysid.diagnose import Diagnosis
 from legged_tendon.sysid.export import dr_ranges, export_params, report_id, write_dr_ranges
 from legged_tendon.sysid.replay import ActuatorBackend
 from legged_tendon.sysid.workflow import LoopResult, run_loop, trusted_instances
+from legged_tendon.utils.provenance import provenance
 
 CSS = """body{font-family:sans-serif;max-width:1000px;margin:2em auto;color:#222;font-size:14px}
 table{border-collapse:collapse;margin:.6em 0}td,th{border:1px solid #ccc;padding:2px 7px;font-size:12px;text-align:right}
@@ -345,7 +346,12 @@ def _html(log_path, log: Log, robot: str, params: ActuatorParams, loop: LoopResu
                 rows.append([e(f"{label}.{pn}"), f"{v:.5g}", "-" if est is None else f"{est.value:.5g}",
                              "-" if est is None else f"[{est.ci[0]:.5g}, {est.ci[1]:.5g}]", inside])
             s.append(_t(rows, ["parameter", "true", "fitted", "95 % interval", "true inside"]))
-    s.append("<p class='small'>legged_tendon model-validation workbench (legged_tendon.sysid).</p></body></html>")
+    prov = provenance()
+    commit = prov["git_commit"] or "installed package"
+    s.append("<p class='small'>legged_tendon model-validation workbench (legged_tendon.sysid). "
+             f"Command: <code>{e(prov['command'])}</code>; code {e(commit)}"
+             f"{' (with uncommitted changes)' if prov['git_dirty'] else ''}; {e(prov['hardware'])}; "
+             + e(", ".join(f"{k} {v}" for k, v in prov["packages"].items())) + f"; {e(prov['date'])}.</p></body></html>")
     return "\n".join(s)
 
 

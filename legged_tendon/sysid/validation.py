@@ -9,6 +9,7 @@ the sensor noise alone per output column, computed from the sensor configuration
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -21,6 +22,7 @@ from legged_tendon.sysid.refit import FitResult
 from legged_tendon.sysid.replay import ActuatorBackend
 from legged_tendon.sysid.sensors import noise_floor
 from legged_tendon.sysid.workflow import fit_effect
+from legged_tendon.utils.eta import Eta
 
 
 @dataclass
@@ -35,13 +37,15 @@ class CoverageRow:
 
 
 def coverage_study(params: ActuatorParams, robot: RobotParams, effect: str, joint: str, seeds: list[int],
-                   config: GeneratorConfig | None = None, replay: ReplayConfig | None = None
-                   ) -> list[CoverageRow]:
-    """Fit ``effect`` hidden at ``joint`` for each seed; see the module doc."""
+                   config: GeneratorConfig | None = None, replay: ReplayConfig | None = None,
+                   progress: Callable[[str], None] | None = None) -> list[CoverageRow]:
+    """Fit ``effect`` hidden at ``joint`` for each seed; see the module doc. ``progress`` gets one line per
+    seed with the time left."""
     config = config or GeneratorConfig()
     replay = replay or ReplayConfig()
     rows = []
     floor = noise_floor(config.sensors, params)
+    eta = Eta(max(len(seeds), 1))
     for s in seeds:
         cfg = GeneratorConfig(config.excitation, config.sensors, config.elastic, config.clip_mode, s)
         log = generate(params, robot, [HiddenEffect(effect, joint)], cfg)
@@ -56,6 +60,8 @@ def coverage_study(params: ActuatorParams, robot: RobotParams, effect: str, join
             ratio = max(ratio, math.sqrt(float(np.mean(res[c][held, j] ** 2))) / floor[c][j])
         cov = {e.param: e.contains(true[e.param]) for e in fit.estimates}
         rows.append(CoverageRow(s, true, fit, ratio, cov))
+        if progress is not None:
+            progress(f"coverage {effect}@{joint}: seed {s} fitted ({eta.step()})")
     return rows
 
 

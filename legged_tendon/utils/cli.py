@@ -1,30 +1,56 @@
-"""Command-line arguments shared by train.py and play.py (legged_gym's flags)."""
+"""Command-line arguments shared by train.py and play.py (legged_gym's flags).
+
+Every user error is one line on stderr (``<prog>: error: ...``, naming the flag, key, file or value) and exit
+status 2, before anything is built or any run folder is created: argparse's own errors included
+(``OneLineParser``), and every ``--set`` value is type-checked and finite (``envs.base.config.resolve``) and
+names a key, reward term or observation term the task has (``check_task_config``)."""
 
 from __future__ import annotations
 
 import argparse
 import ast
 import re
+import sys
 import warnings
 
 import torch
 
 from legged_tendon.envs.base.config import ConfigError, resolve
+from legged_tendon.envs.base.observations import check_obs_names
 from legged_tendon.envs.base.setup import RobotSetup
 from legged_tendon.envs.registry import get_task, task_names
 
 CPU_DEFAULT_ENVS = 64
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line on stderr (``<prog>: error: <message>``), exit status 2
+    (no usage block; ``--help`` shows it). Subcommand parsers made by ``add_subparsers`` are of this class too."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {' '.join(str(message).split())}\n")
+
+
+def fail(prog: str, message: str):
+    """Exit with one error line on stderr and status 2 (for errors found after parsing)."""
+    print(f"{prog}: error: {' '.join(str(message).split())}", file=sys.stderr, flush=True)
+    raise SystemExit(2)
+
+
 def base_parser(description: str) -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(description=description)
+    ap = OneLineParser(description=description, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--task", default="biped_jump", help=f"registered task ({', '.join(task_names())})")
     ap.add_argument("--num_envs", type=int, default=None, help="number of parallel environments")
     ap.add_argument("--seed", type=int, default=None, help="random seed (default: the train config's)")
-    ap.add_argument("--max_iterations", type=int, default=None, help="PPO iterations")
+    ap.add_argument("--max_iterations", type=int, default=None,
+                    help="PPO iterations (default: the train config's); with --resume: this many MORE iterations "
+                         "after the checkpoint's (resuming model_99.pt with --max_iterations 50 runs 100..149)")
     ap.add_argument("--device", default=None, help="cuda:0 / cpu (default: CUDA if available)")
     ap.add_argument("--headless", action="store_true", help="no viewer (always true: Newton viewer not used)")
-    ap.add_argument("--resume", action="store_true", help="resume from a checkpoint")
+    ap.add_argument("--resume", action="store_true",
+                    help="resume from a checkpoint (weights, optimizer, iteration counter) into a new run folder; "
+                         "default: the newest intact model_<it>.pt of the newest run (a checkpoint that does not "
+                         "load is skipped with a warning)")
     ap.add_argument("--load_run", default=None, help="run folder name to resume/play (default: newest)")
     ap.add_argument("--checkpoint", type=int, default=None, help="checkpoint iteration (default: latest)")
     ap.add_argument("--experiment_name", default=None, help="logs/<experiment_name>/ (default: the task's)")
@@ -64,6 +90,16 @@ def _strip_repeated_path(msg: str) -> str:
     return msg
 
 
+def check_task_config(task, env_cfg) -> None:
+    """ConfigError for a reward or observation term name the task's env class does not provide (found here,
+    from the class, instead of inside the env's constructor)."""
+    known = sorted(task.env_class.reward_terms())
+    for name in env_cfg.rewards.scales:
+        if name not in known:
+            raise ConfigError(f"rewards.scales.{name}: unknown reward term {name!r} (known: {', '.join(known)})")
+    check_obs_names(task.env_class, env_cfg.observations)
+
+
 def check_args(ap: argparse.ArgumentParser, args: argparse.Namespace) -> argparse.Namespace:
     """Validate arguments (exits with a one-line error) and pick the device."""
     if args.task not in task_names():
@@ -76,6 +112,7 @@ def check_args(ap: argparse.ArgumentParser, args: argparse.Namespace) -> argpars
         args.env_overrides, args.train_overrides = parse_overrides(getattr(args, "set", []) or [])
         task = get_task(args.task)
         env_cfg = resolve(task.env_cfg, args.env_overrides)  # unknown keys fail here, before anything is built
+        check_task_config(task, env_cfg)
         resolve(task.train_cfg, args.train_overrides)
     except (ValueError, ConfigError) as exc:
         ap.error(f"--set: {exc}" if not str(exc).startswith("--set") else str(exc))

@@ -186,6 +186,7 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         self.common_step_counter = 0
         self.bad_state_count = torch.zeros((), device=dev)
         self.nonfinite_action_steps = torch.zeros((), device=dev)  # env-steps whose action had a non-finite entry
+        self.nonfinite_action_steps_per_env = torch.zeros(n, dtype=torch.long, device=dev)  # the same, per env
         # derived state (written in place by _update_state)
         q, qd = self.joint_q, self.joint_qd
         self.base_pos, self.base_quat = q[:, :3], q[:, 3:7]
@@ -203,9 +204,13 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
                                                  device=dev),
                     "tendon": torch.tensor(tendon, dtype=torch.long, device=dev)}  # tendon joints of the first leg
         self.foot_contact = torch.zeros(n, self.worlds.num_feet, dtype=torch.bool, device=dev)
+        # "log": counters since the env was built (totals over the envs; the Runner hands them to rsl-rl-lib's
+        # logger with "episode", so they reach tensorboard under these tags); "nonfinite_action_steps_per_env":
+        # (N,) per env, sums to "/actuator/nonfinite_action_steps"
         self.extras: dict[str, Any] = {"episode": {f"rew_{k}": torch.zeros((), device=dev) for k in self.episode_sums},
                                        "log": {"/sim/bad_state_resets": self.bad_state_count,
                                                "/actuator/nonfinite_action_steps": self.nonfinite_action_steps},
+                                       "nonfinite_action_steps_per_env": self.nonfinite_action_steps_per_env,
                                        "time_outs": self.time_out_buf}
         self._update_state()
 
@@ -254,6 +259,7 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         self.finished_once.zero_()
         self.bad_state_count.zero_()
         self.nonfinite_action_steps.zero_()
+        self.nonfinite_action_steps_per_env.zero_()
         self.reset()
 
     @property
@@ -307,11 +313,14 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
 
     def _pre_physics(self) -> None:
         """Clip the actions; a non-finite entry becomes 0 (the default pose for P control, no torque for T:
-        the safe command when the policy's output is broken) and the env-step is counted."""
+        the safe command when the policy's output is broken) and the env-step is counted (in total and per env:
+        the chain never sees a non-finite action here, so its own per-env count stays 0)."""
         clip = float(self.cfg.control.clip_actions)
         self.last_actions.copy_(self.actions)
         bad = ~torch.isfinite(self._actions_in)
-        self.nonfinite_action_steps += bad.any(1).sum()
+        bad_env = bad.any(1)
+        self.nonfinite_action_steps += bad_env.sum()
+        self.nonfinite_action_steps_per_env += bad_env
         torch.clamp(torch.where(bad, 0.0, self._actions_in), -clip, clip, out=self.actions)
         self.last_dof_vel.copy_(self.dof_vel)
 
