@@ -33,12 +33,27 @@ def _suffix(path: Path, allowed: tuple[str, ...], action: str) -> str:
     return suffix
 
 
+def _stored_meta(log: Log) -> dict:
+    """``complete_meta`` of the log, with every unit the log itself declares kept as declared (the file
+    must say what the data are in, not what the schema wants them to be in)."""
+    meta = complete_meta(log.meta, list(log.channels))
+    given = log.meta.get("units")
+    if isinstance(given, dict):
+        for name, unit in given.items():
+            if name in meta["units"] and unit is not None:
+                meta["units"][name] = str(unit)
+    return meta
+
+
 def write_log(log: Log, path: str | Path, *, overwrite: bool = False, validate: bool = True) -> Path:
     """Write ``log`` to ``path`` in the format given by its suffix (.npz .csv .h5/.hdf5 .parquet).
 
     The metadata written is ``log.meta`` completed with schema_version, default conventions and the
-    units of the channels present. The write is atomic (temporary file + rename); an existing file is
-    only replaced with ``overwrite=True``. With ``validate`` (default) the log is checked first.
+    units of the channels present; a unit the log declares is never rewritten (with ``validate=False`` a
+    log declaring ``units.q = "deg"`` is written as "deg", and reading it back with validation then fails
+    naming the channel; with ``validate`` such a log is refused). The write is atomic (temporary file +
+    rename); an existing file is only replaced with ``overwrite=True``. With ``validate`` (default) the
+    log is checked first.
 
     Returns:
         The path written.
@@ -50,7 +65,7 @@ def write_log(log: Log, path: str | Path, *, overwrite: bool = False, validate: 
     src = str(path)
     if validate:
         validate_log(log, source=src)
-    meta = complete_meta(log.meta, list(log.channels))
+    meta = _stored_meta(log)
     if suffix == ".npz":
         from legged_tendon.measurements.io_npz import write_npz
 

@@ -1,5 +1,6 @@
 """CSV layout: a header row of column names (see :mod:`columns`), one row per sample, values written
-with Python's shortest round-trip float repr (so a round trip is exact), ``\\n`` line ends, UTF-8.
+with Python's shortest round-trip float repr (so a round trip is exact), ``\\n`` line ends (after every
+row, the last one included: a last row without one is refused as possibly cut short), UTF-8.
 The metadata lives in the JSON sidecar ``<file>.meta.json`` next to the CSV.
 """
 
@@ -40,8 +41,9 @@ def read_meta_sidecar(path: Path) -> dict:
     return loads_meta(text, str(side))
 
 
-def _parse_rows(lines: list[str], ncol: int, path: Path) -> np.ndarray:
-    """Rows of numbers; LogError naming the line for short/long rows or non-numbers."""
+def _parse_rows(lines: list[str], ncol: int, path: Path, ends_with_newline: bool = True) -> np.ndarray:
+    """Rows of numbers; LogError naming the line for short/long rows or non-numbers, and for a last row
+    without its line end (a file cut inside its last value: ``37.31`` cut to ``3`` would parse)."""
     rows = []
     last = len(lines)  # line numbers: header is line 1, data starts at line 2
     for k, line in enumerate(lines):
@@ -55,6 +57,10 @@ def _parse_rows(lines: list[str], ncol: int, path: Path) -> np.ndarray:
             raise LogError(f"{path}: line {lineno} has {len(cells)} values, the header has {ncol}")
         if k == last - 1 and not cells[-1].strip():
             raise LogError(f"{path}: truncated file: last row (line {k + 2}) ends in an empty value")
+        if k == last - 1 and not ends_with_newline:
+            raise LogError(f"{path}: truncated file? last row (line {k + 2}) has no line end, so its last value "
+                           f"{cells[-1].strip()!r} may be cut short (every row must end with a newline; add one "
+                           "if the file is complete)")
         rows.append(cells)
     if not rows:
         return np.zeros((0, ncol))
@@ -78,12 +84,14 @@ def read_csv(path: Path) -> Log:
         text = path.read_bytes().decode("utf-8")
     except UnicodeDecodeError as exc:
         raise LogError(f"{path}: not a UTF-8 text file ({exc})") from None
-    lines = text.replace("\r\n", "\n").split("\n")
+    text = text.replace("\r\n", "\n")
+    ends_with_newline = text.rstrip(" \t").endswith("\n")
+    lines = text.split("\n")
     while lines and not lines[-1].strip():
         lines.pop()  # the trailing newline(s)
     if not lines:
         raise LogError(f"{path}: no header row (empty file; truncated?)")
     header = [c.strip() for c in lines[0].split(",")]
-    data = _parse_rows(lines[1:], len(header), path)
+    data = _parse_rows(lines[1:], len(header), path, ends_with_newline)
     cols = [data[:, j] for j in range(len(header))]
     return build_log(unflatten(header, cols, joint_names, str(path)), meta, path)

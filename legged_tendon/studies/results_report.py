@@ -41,16 +41,34 @@ def summary(results: dict) -> dict[str, dict[str, dict[str, tuple[float, float]]
     return out
 
 
+ALPHA = 0.05  # two-sided significance level of the Welch test between two policies' seed means
+
+
+def welch(a: tuple[float, float], b: tuple[float, float], n: int) -> tuple[float, float]:
+    """(t, two-sided p) of Welch's unequal-variance t-test between two groups of ``n`` seeds given as
+    (mean, population std). Identical constant groups give (0, 1); different constant groups (0, 0)."""
+    from scipy import stats
+
+    va, vb = (x[1] ** 2 * n / (n - 1) for x in (a, b))  # sample variances (ddof 1)
+    d = a[0] - b[0]
+    se2 = va / n + vb / n
+    if se2 == 0:
+        return (0.0, 1.0) if d == 0 else (float("inf") if d > 0 else float("-inf"), 0.0)
+    t = d / np.sqrt(se2)
+    dof = se2**2 / ((va / n) ** 2 / (n - 1) + (vb / n) ** 2 / (n - 1))
+    return float(t), float(2.0 * stats.t.sf(abs(t), dof))
+
+
 def compare(a: tuple[float, float], b: tuple[float, float], n_seeds: int, lower_is_better: bool) -> str:
-    """Verdict of policy A's (mean, std) against B's on one metric: "better" / "worse" / "equal", then
-    whether the gap is larger than the seed spread (|mean_a - mean_b| > std_a + std_b) — with one seed
-    there is no spread to judge by and the text says so."""
+    """Verdict of policy A's (mean, std over seeds) against B's on one metric: "better" / "worse" /
+    "equal", then whether the difference is significant by Welch's t-test at ``ALPHA`` (p given); with one
+    seed there is no spread to judge by and the text says so."""
     d = a[0] - b[0]
     word = "equal" if d == 0 else ("better" if (d < 0) == lower_is_better else "worse")
     if n_seeds < 2:
         return f"{word} (1 seed: no seed spread to judge the gap by)"
-    beyond = abs(d) > a[1] + b[1]
-    return f"{word} ({'gap larger than' if beyond else 'gap within'} the seed spread)"
+    _, p = welch(a, b, n_seeds)
+    return f"{word} ({'significant' if p < ALPHA else 'not significant'}, Welch p = {p:.2g}, {n_seeds} seeds each)"
 
 
 def _line(name: str, unit: str, fmt: str, a: tuple[float, float], b: tuple[float, float], labels: tuple[str, str],
@@ -62,7 +80,7 @@ def _line(name: str, unit: str, fmt: str, a: tuple[float, float], b: tuple[float
 
 def claims(s: dict, n_seeds: int = 1) -> list[str]:
     """Plain statements of where the paper's two claims hold in these numbers and where they do not, each
-    metric with mean +- std over ``n_seeds`` seeds and whether the gap exceeds the seed spread."""
+    metric with mean +- std over ``n_seeds`` seeds and whether the difference is significant (Welch's t-test)."""
     lines = []
     ours, static, direct = s.get("biped_jump"), s.get("biped_jump_static"), s.get("biped_jump_direct")
     if ours and static:
