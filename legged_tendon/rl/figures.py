@@ -16,13 +16,16 @@ from legged_tendon.rl.rollout import Rollout
 JOINTS = {"hip pitch": 0, "knee": 3, "ankle": 4}
 
 
-def _series(ro: Rollout, env: int = 0, seconds: float = 4.0) -> dict[str, np.ndarray]:
-    n = min(ro.num_steps, int(round(seconds / ro.dt)))
+def _series(ro: Rollout, env: int = 0, seconds: float | None = 4.0) -> dict[str, np.ndarray]:
+    n = ro.num_steps if seconds is None else min(ro.num_steps, int(round(seconds / ro.dt)))
     c = ro.channels
     roll, pitch = _roll_pitch(c["base_quat"][:n, env])
+    safe = c["tau_j_safe"][:n, env]
+    lo = c["tau_j_safe_lo"][:n, env] if "tau_j_safe_lo" in c else -safe
+    resets = np.flatnonzero(np.asarray(ro.done[:n, env]))
     return {"t": np.arange(n) * ro.dt, "q": c["q"][:n, env], "qd": c["qd"][:n, env], "tau": c["tau_j"][:n, env],
-            "safe": c["tau_j_safe"][:n, env], "roll": roll, "pitch": pitch, "z": c["base_pos"][:n, env, 2],
-            "foot": c["x_foot_z"][:n, env]}
+            "safe": safe, "safe_lo": lo, "roll": roll, "pitch": pitch, "z": c["base_pos"][:n, env, 2],
+            "foot": c["x_foot_z"][:n, env], "resets": (resets + 1) * ro.dt}
 
 
 STYLES = (dict(color="tab:blue", ls="-"), dict(color="tab:orange", ls="--"), dict(color="tab:green", ls=":"))
@@ -34,10 +37,10 @@ def compare_figure(ours: Rollout, base: Rollout, label_ours: str, label_base: st
     return rollouts_figure([(ours, label_ours), (base, label_base)], path, title, seconds)
 
 
-def rollouts_figure(items: list[tuple[Rollout, str]], path: Path, title: str, seconds: float = 4.0) -> Path:
-    """Write a 3x4 panel PNG of up to three labelled rollouts (env 0, first ``seconds`` s): joint position
-    (rad), velocity (rad/s) and torque (N*m, with the +-safe bound) of hip pitch, knee and ankle; roll,
-    pitch (rad); base and highest-foot height (m)."""
+def rollouts_figure(items: list[tuple[Rollout, str]], path: Path, title: str, seconds: float | None = 4.0) -> Path:
+    """Write a 3x4 panel PNG of up to three labelled rollouts (env 0, first ``seconds`` s; None: all of it):
+    joint position (rad), velocity (rad/s) and torque (N*m, with the safe bound) of hip pitch, knee and ankle;
+    roll, pitch (rad); base and highest-foot height (m). Episode resets are grey vertical lines."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -53,11 +56,11 @@ def rollouts_figure(items: list[tuple[Rollout, str]], path: Path, title: str, se
             ax[1, col].plot(s["t"], s["qd"][:, j], **st)
             ax[2, col].plot(s["t"], s["tau"][:, j], **st)
             ax[2, col].plot(s["t"], s["safe"][:, j], color=st["color"], lw=0.6, alpha=0.5)
-            ax[2, col].plot(s["t"], -s["safe"][:, j], color=st["color"], lw=0.6, alpha=0.5)
+            ax[2, col].plot(s["t"], s["safe_lo"][:, j], color=st["color"], lw=0.6, alpha=0.5)
         ax[0, col].set_title(name)
         ax[0, col].set_ylabel("position (rad)")
         ax[1, col].set_ylabel("velocity (rad/s)")
-        ax[2, col].set_ylabel("torque (N*m); thin: +-safe bound")
+        ax[2, col].set_ylabel("torque (N*m); thin: safe bound")
     for s, lab, st in styles:
         ax[0, 3].plot(s["t"], s["roll"], **st)
         ax[1, 3].plot(s["t"], s["pitch"], **st)
@@ -69,6 +72,12 @@ def rollouts_figure(items: list[tuple[Rollout, str]], path: Path, title: str, se
     ax[2, 3].set_ylabel("base (thick) / foot (thin) height (m)")
     for x in ax[2]:
         x.set_xlabel("time (s)")
+    resets = np.unique(np.concatenate([s["resets"] for s, _, _ in styles]))
+    for x in ax.flat:
+        for t in resets:
+            x.axvline(t, color="0.6", lw=0.8, ls="-.", zorder=0)
+    if len(resets):
+        ax[0, 0].plot([], [], color="0.6", lw=0.8, ls="-.", label="episode reset")
     ax[0, 0].legend(loc="best")
     fig.suptitle(title)
     fig.tight_layout()

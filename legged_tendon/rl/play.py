@@ -87,7 +87,8 @@ def play(args: argparse.Namespace, log_root: Path | None = None) -> dict:
         p = write_usd_animation(env.worlds.model, ro.body_q.reshape(T, -1, 7), fps=1.0 / env.dt,
                                 path=out / "rollout.usda", num_worlds=1, overwrite=True)
         print(f"[play] USD animation {p}")
-    fig = rollouts_figure([(ro, args.task)], out / "rollout.png", f"{args.task}: {run_dir.name} / {ckpt.name}, env 0")
+    fig = rollouts_figure([(ro, args.task)], out / "rollout.png", f"{args.task}: {run_dir.name} / {ckpt.name}, env 0",
+                          seconds=None)
     print(f"[play] plot {fig}")
     write_json_atomic(out / "metrics.json", {"checkpoint": str(ckpt), "task": args.task, "num_envs": num_envs,
                                              "seconds": args.seconds, "nominal": args.nominal, **metrics})
