@@ -64,8 +64,9 @@ def test_robust_loss_resists_outliers(params, robot):
     _, model = _model(params, robot, [HiddenEffect("coulomb_viscous", "left_hip_pitch", truth)])
     d = model.data
     rng = np.random.default_rng(1)
-    idx = rng.choice(np.flatnonzero(d.train), 40, replace=False)
-    d.measured["tau_j"][idx, 0] += 40.0 * rng.choice([-1.0, 1.0], 40) + 40.0  # gross one-sided outliers
+    # gross one-sided outliers while the joint moves forward: they bias a plain least-squares F_c upwards
+    idx = rng.choice(np.flatnonzero(d.train & (d.inputs.qd[:, 0] > 0.1)), 40, replace=False)
+    d.measured["tau_j"][idx, 0] -= 80.0
     eff = get_effect("coulomb_viscous")
     robust = refit(model, [EffectInstance(eff, 0, eff.null())], eiv=0)
     plain = refit(model, [EffectInstance(eff, 0, eff.null())], loss="linear", eiv=0)

@@ -50,3 +50,14 @@ def test_joint_angle_periodic_torque_is_reported_with_its_period(params):
     period = float(found[0].detail.split()[1])
     assert period == pytest.approx(0.7, rel=0.08), found[0].detail
     assert 0.5 < found[0].amplitude < 1.0, found[0].amplitude   # a 1 N*m sine has an RMS of 0.71 N*m
+
+
+def test_joint_encoder_scale_is_named_not_a_coupling_error(params):
+    """A 2 % scale error of the left knee's joint encoder: the library's joint_encoder_scale, alone (no
+    coupling error plus a compensating sensor scale), with the truth inside its interval."""
+    res = _loop(params, [{"name": "encoder_scale", "joint": "left_knee_pitch", "s": 0.02}], seed=4)
+    accepted = [s.label for s in res.ladder[1:] if s.accepted]
+    assert accepted == ["+ joint_encoder_scale@left_knee_pitch"], accepted
+    assert res.verdict.status == "done", res.verdict.text
+    est = res.fit.estimate("joint_encoder_scale@left_knee_pitch", "s")
+    assert est.ci[0] <= 0.02 <= est.ci[1], est

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from legged_tendon.actuator.effects import EffectError, EffectInstance, get_effect
+from legged_tendon.actuator.effects import EffectError, EffectInstance, get_effect, load_effect_modules
 from legged_tendon.actuator.modes import (
     ACTUATOR_MODELS,
     BOUND_MODES,
@@ -237,6 +237,8 @@ def effects_from_params(params: ActuatorParams, joint_names: Sequence[str],
     out = []
     names = list(joint_names)
     where = f"{params.path}: " if params.path else ""
+    if params.effect_modules:
+        load_effect_modules(params.effect_modules, where=str(params.path or "actuator file"))
     for e in params.effects:
         try:
             eff = get_effect(e["name"])

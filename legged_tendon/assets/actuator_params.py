@@ -65,6 +65,9 @@ class ActuatorParams:
         effects: effects added by the model-validation workbench (``[[effects]]`` tables), each
             ``{"name", "joint", "params": {name: value}, "units": {...}, "sources": {...}}``; the
             workbench (``legged_tendon.sysid``) checks names and parameters against its effect registry.
+        effect_modules: absolute paths of Python files defining user effects (top-level
+            ``effect_modules = [...]``, relative to the file that names them); imported before the
+            ``[[effects]]`` are resolved (``actuator.spec.effects_from_params``).
     """
 
     robot: str
@@ -89,6 +92,7 @@ class ActuatorParams:
     sources: dict[str, str] = field(default_factory=dict)
     path: Path | None = None
     effects: tuple[dict[str, Any], ...] = ()
+    effect_modules: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         for name in ("k", "coupling_block", "lam", "r_m", "peak_torque", "max_speed", "power_limit"):
@@ -238,7 +242,7 @@ def _unpack_effects(doc: dict, where: str) -> tuple[dict[str, Any], ...]:
 
 
 def _unpack(doc: dict, where: str) -> tuple[dict[str, dict[str, Any]], dict[str, str]]:
-    known_top = set(_SCHEMA) | {"schema_version", "robot", "effects"}
+    known_top = set(_SCHEMA) | {"schema_version", "robot", "effects", "effect_modules"}
     for key in doc:
         if key not in known_top:
             _fail(where, f"unknown section or key {key!r} (known: {sorted(known_top)})")
@@ -297,6 +301,10 @@ def _read_doc(path: Path, seen: tuple[Path, ...] = ()) -> dict:
         raise ActuatorParamsError(f"{path}: file not found") from None
     except tomllib.TOMLDecodeError as exc:
         raise ActuatorParamsError(f"{path}: not valid TOML ({exc})") from None
+    mods = doc.get("effect_modules", [])
+    if not isinstance(mods, list) or not all(isinstance(m, str) and m for m in mods):
+        raise ActuatorParamsError(f"{path}: 'effect_modules' must be a list of Python file paths, got {mods!r}")
+    doc["effect_modules"] = [str((path.parent / m).expanduser().resolve()) for m in mods]
     if "base" not in doc:
         return doc
     base = doc.pop("base")
@@ -307,8 +315,8 @@ def _read_doc(path: Path, seen: tuple[Path, ...] = ()) -> dict:
         raise ActuatorParamsError(f"{path}: 'base' files form a cycle ({base_path})")
     merged = _read_doc(base_path, seen + (path.resolve(),))
     for key, val in doc.items():
-        if key == "effects":
-            merged["effects"] = list(merged.get("effects", [])) + list(val) if isinstance(val, list) else val
+        if key in ("effects", "effect_modules"):
+            merged[key] = list(merged.get(key, [])) + list(val) if isinstance(val, list) else val
         elif isinstance(val, dict) and isinstance(merged.get(key), dict):
             merged[key] = {**merged[key], **val}
         else:
@@ -346,4 +354,5 @@ def load_actuator_params(path: str | Path) -> ActuatorParams:
         sources=sources,
         path=path,
         effects=_unpack_effects(doc, str(path)),
+        effect_modules=tuple(dict.fromkeys(doc.get("effect_modules", []))),
     )

@@ -18,6 +18,7 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import re
+import tomllib
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -25,6 +26,7 @@ import numpy as np
 import tomli_w
 
 from legged_tendon.actuator.effects import EffectError, EffectInstance
+from legged_tendon.actuator.effects.plugins import module_file
 from legged_tendon.actuator.spec import effects_from_params
 from legged_tendon.assets.actuator_params import ActuatorParams, load_actuator_params
 from legged_tendon.sysid.refit import ParamEstimate
@@ -142,6 +144,8 @@ def export_params(params: ActuatorParams, instances: Sequence[EffectInstance], e
     if changed:
         src_txt = f"fitted: {rid} ({'; '.join(notes)}); previous: {params.sources.get('coupling.J_m2j', '')}"
         text = _replace_entry(text, "coupling", "J_m2j", _inline(block.round(6).tolist(), "1", src_txt))
+    modules = list(params.effect_modules) + [str(f) for inst in rest if (f := module_file(inst.effect)) is not None]
+    text = _top_level(text, src, list(dict.fromkeys(modules)))
     if rest:
         text += f"\n{WORKBENCH_MARK} (legged_tendon.sysid), {rid}.\n"
         for inst in rest:
@@ -161,6 +165,25 @@ def export_params(params: ActuatorParams, instances: Sequence[EffectInstance], e
         raise ExportError(f"export: the written file does not load back ({exc})") from None
     tmp.replace(target)
     return target, load_actuator_params(target)
+
+
+def _top_level(text: str, src: Path, modules: list[str]) -> str:
+    """The copy's top-level keys made independent of where it is written: ``base`` as an absolute path, and
+    ``effect_modules`` listing every user effect file the model needs (absolute paths)."""
+    lines = text.splitlines(keepends=True)
+    first_table = next((i for i, ln in enumerate(lines) if ln.lstrip().startswith("[")), len(lines))
+    head, tail = lines[:first_table], lines[first_table:]
+    out = []
+    for ln in head:
+        key = ln.split("=", 1)[0].strip() if "=" in ln and not ln.lstrip().startswith("#") else ""
+        if key == "base":
+            base = tomllib.loads(ln)["base"]
+            out.append(f"base = {json.dumps(str((src.parent / base).resolve()))}\n")
+        elif key != "effect_modules":
+            out.append(ln)
+    if modules:
+        out.append("effect_modules = [" + ", ".join(json.dumps(m) for m in modules) + "]  # user effects\n")
+    return "".join(out + tail)
 
 
 def dr_ranges(estimates: Sequence[ParamEstimate], widen: float = 2.0) -> list[dict]:

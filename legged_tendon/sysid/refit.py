@@ -170,16 +170,37 @@ def _profile_start(prob: Problem, x0: np.ndarray) -> np.ndarray:
     return x
 
 
+def andrews_lags(g: np.ndarray) -> int:
+    """Andrews' (1991) automatic Bartlett bandwidth from AR(1) fits of the score series g (n, P):
+    L = 1.1447 (alpha n)^(1/3), alpha = sum 4 rho^2 s^4 / ((1 - rho)^6 (1 + rho)^2) / sum s^4 / (1 - rho)^4.
+    Strongly autocorrelated scores (a residual structured over whole motions) get a long window."""
+    n = g.shape[0]
+    num = den = 0.0
+    for k in range(g.shape[1]):
+        x = g[:, k] - g[:, k].mean()
+        v = float(x[:-1] @ x[:-1])
+        if v <= 0:
+            continue
+        rho = float(np.clip((x[1:] @ x[:-1]) / v, -0.97, 0.97))
+        s2 = float(np.mean((x[1:] - rho * x[:-1]) ** 2))
+        num += 4.0 * rho**2 * s2**2 / ((1 - rho) ** 6 * (1 + rho) ** 2)
+        den += s2**2 / (1 - rho) ** 4
+    if den <= 0:
+        return 0
+    return int(min(math.ceil(1.1447 * (num / den * n) ** (1.0 / 3.0)), n // 4))
+
+
 def newey_west(J: np.ndarray, r: np.ndarray, n_samples: int, lags: int | None = None) -> np.ndarray:
     """Newey-West estimate of the covariance S of the score J^T r, residuals ordered (column, sample).
 
     Args:
         J: (N, P) Jacobian; r: (N,) residuals; N = columns * n_samples.
-        lags: Bartlett window length (default floor(4 (n/100)^(2/9))).
+        lags: Bartlett window length (default: Andrews' automatic bandwidth, :func:`andrews_lags`, at
+            least floor(4 (n/100)^(2/9))).
     """
     P = J.shape[1]
     g = (J * r[:, None]).reshape(-1, n_samples, P).sum(axis=0)  # (n, P) score per sample
-    L = math.floor(4.0 * (n_samples / 100.0) ** (2.0 / 9.0)) if lags is None else lags
+    L = max(math.floor(4.0 * (n_samples / 100.0) ** (2.0 / 9.0)), andrews_lags(g)) if lags is None else lags
     S = g.T @ g
     for lag in range(1, min(L, n_samples - 1) + 1):
         w = 1.0 - lag / (L + 1.0)

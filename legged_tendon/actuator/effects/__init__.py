@@ -16,7 +16,7 @@ thermal_derating           motor         motor   alpha (1/(N*m)^2), T_th (s)
 coupling_error             transmission  joint   dJ_0, dJ_1, dJ_2 (1)
 asymmetric_efficiency      transmission  joint   mu_f, mu_b (1)
 capstan_friction           transmission  joint   mu (1), tau_pre (N*m)
-coulomb_viscous            joint         joint   F_c (N*m), b (N*m*s/rad)
+coulomb_viscous            joint         joint   F_c (N*m), b (N*m*s/rad), v_c (rad/s)
 stribeck                   joint         joint   F_c, dF (N*m), v_s (rad/s), b (N*m*s/rad)
 joint_spring               joint         joint   k_s (N*m/rad)
 sensor_offset_scale        sensor        joint   scale (1), offset (N*m)
@@ -26,13 +26,16 @@ backlash                   encoder       motor   b (rad)
 joint_encoder_scale        encoder       joint   s (1)
 =========================  ============  ======  ===========================================
 
-Register your own with :func:`register_effect` (see :mod:`legged_tendon.actuator.effects.registry`).
+Register your own with :func:`register_effect` (see :mod:`legged_tendon.actuator.effects.registry`); an
+effect file named in an actuator file's ``effect_modules`` or in ``$LEGGED_TENDON_EFFECTS`` is imported
+automatically (:mod:`legged_tendon.actuator.effects.plugins`).
 """
 
 from legged_tendon.actuator.effects.base import STAGES, Effect, EffectError, EffectInstance, Param
 from legged_tendon.actuator.effects.command import DeadZone, Delay, MotorLag
 from legged_tendon.actuator.effects.friction import CoulombViscous, JointSpring, Stribeck
 from legged_tendon.actuator.effects.motor import Cogging, ThermalDerating
+from legged_tendon.actuator.effects.plugins import load_effect_modules, load_from_env
 from legged_tendon.actuator.effects.registry import effect_names, get_effect, register_effect, unregister_effect
 from legged_tendon.actuator.effects.saturation import CurrentSaturation, TorqueSpeedSaturation
 from legged_tendon.actuator.effects.sensor import JointEncoderScale, SensorOffsetScale
@@ -45,6 +48,7 @@ BUILTIN = (Delay, MotorLag, DeadZone, CurrentSaturation, TorqueSpeedSaturation, 
 for _cls in BUILTIN:
     if _cls.name not in effect_names():
         register_effect(_cls)
+load_from_env()  # user effect files named in $LEGGED_TENDON_EFFECTS
 
 __all__ = ["BUILTIN", "STAGES", "Effect", "EffectError", "EffectInstance", "Param", "effect_names",
-           "get_effect", "register_effect", "unregister_effect"]
+           "get_effect", "load_effect_modules", "register_effect", "unregister_effect"]

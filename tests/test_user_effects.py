@@ -1,0 +1,84 @@
+"""User effects in one file: named by an actuator file's ``effect_modules`` (or $LEGGED_TENDON_EFFECTS), they
+are imported wherever the file is used (spec, simulator, workbench) and the workbench's export writes the
+line so the fitted file trains as is; ``base`` stays valid wherever the copy is written."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from legged_tendon import ROBOTS_DIR
+from legged_tendon.actuator.effects import EffectError, effect_names, load_effect_modules
+from legged_tendon.actuator.spec import ActuatorSpec
+from legged_tendon.assets.actuator_params import ActuatorParamsError, load_actuator_params
+
+DRIFT = Path(__file__).parent / "data" / "torque_drift.py"
+ACT = ROBOTS_DIR / "tendon_biped" / "actuators.toml"
+
+
+def _file(tmp_path: Path, modules: str, effect: bool = True) -> Path:
+    text = (f'schema_version = 1\nbase = "{ACT}"\neffect_modules = {modules}\n'
+            + ('[[effects]]\nname = "torque_drift"\njoint = "right_knee_pitch"\n'
+               'rate = { value = 0.3, unit = "N*m/s", source = "test" }\n' if effect else ""))
+    p = tmp_path / "sub" / "model.toml"
+    p.parent.mkdir(exist_ok=True)
+    p.write_text(text)
+    return p
+
+
+def test_actuator_file_imports_its_effect_module(tmp_path):
+    (tmp_path / "sub").mkdir()
+    rel = os.path.relpath(DRIFT, tmp_path / "sub")
+    p = _file(tmp_path, f'["{rel}"]')                     # relative to the actuator file
+    params = load_actuator_params(p)
+    assert params.effect_modules == (str(DRIFT.resolve()),)
+    spec = ActuatorSpec.build(params)
+    assert [(i.name, spec.joint_names[i.joint]) for i in spec.effects] == [("torque_drift", "right_knee_pitch")]
+    assert "torque_drift" in effect_names()
+    assert load_effect_modules([DRIFT]) == load_effect_modules([DRIFT])   # imported once, not registered twice
+    twin = tmp_path / "twin.py"
+    twin.write_text(DRIFT.read_text())
+    with pytest.raises(EffectError, match="twin.py: register_effect: an effect named 'torque_drift' is already"):
+        load_effect_modules([twin])                          # another file defining the same name: refused
+
+
+def test_bad_effect_modules_are_named(tmp_path):
+    with pytest.raises(ActuatorParamsError, match="effect_modules"):
+        load_actuator_params(_file(tmp_path, '"x.py"'))
+    with pytest.raises(EffectError, match="no_such.py.*no such file"):
+        ActuatorSpec.build(load_actuator_params(_file(tmp_path, '["no_such.py"]')))
+    broken = tmp_path / "sub" / "broken.py"
+    broken.write_text("raise RuntimeError('boom')\n")
+    with pytest.raises(EffectError, match="broken.py: import failed .*boom"):
+        ActuatorSpec.build(load_actuator_params(_file(tmp_path, '["broken.py"]', effect=False)))
+
+
+def test_environment_variable_loads_effects_in_a_fresh_process():
+    env = {**os.environ, "LEGGED_TENDON_EFFECTS": str(DRIFT)}
+    code = "from legged_tendon.actuator.effects import effect_names; print('torque_drift' in effect_names())"
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=False, timeout=120)
+    assert r.stdout.strip().endswith("True"), r.stderr[-2000:]
+
+
+def test_export_writes_the_module_and_an_absolute_base(tmp_path, params):
+    from legged_tendon.actuator.effects import EffectInstance, get_effect
+    from legged_tendon.sysid.export import export_params
+
+    load_effect_modules([DRIFT])
+    plant = load_actuator_params(ROBOTS_DIR / "tendon_biped" / "plant_hidden_effects.toml")  # has base = "actuators.toml"
+    names = ActuatorSpec.build(plant).joint_names
+    inst = EffectInstance(get_effect("torque_drift"), names.index("right_knee_pitch"), np.array([0.25]))
+    # the model to export: the file's own effects (the export rewrites them) plus the fitted user effect
+    out, loaded = export_params(plant, [*ActuatorSpec.build(plant).effects, inst], [], names,
+                                tmp_path / "elsewhere" / "fitted.toml")
+    text = out.read_text()
+    assert f'base = "{ACT.resolve()}"' in text
+    assert str(DRIFT.resolve()) in text
+    spec = ActuatorSpec.build(loaded)
+    assert "torque_drift" in [i.name for i in spec.effects]
+    assert len(spec.effects) == len(ActuatorSpec.build(plant).effects) + 1
