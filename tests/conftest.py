@@ -40,6 +40,22 @@ def params() -> ActuatorParams:
     return load_actuator_params(ACTUATORS_TOML)
 
 
+@pytest.fixture(autouse=True)
+def _effect_library_restored():
+    """Effects a test registers (a user effect file, an effect class written in the test) are removed after
+    it, so no other test sees a larger library than the built-in one (a verdict test would then find them)."""
+    import sys
+
+    from legged_tendon.actuator.effects import plugins, registry
+
+    names, files = set(registry._REGISTRY), set(plugins._LOADED)
+    yield
+    for name in set(registry._REGISTRY) - names:
+        del registry._REGISTRY[name]
+    for path in set(plugins._LOADED) - files:
+        sys.modules.pop(plugins._LOADED.pop(path), None)
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     """A fresh seeded generator per test, so every test is reproducible on its own."""

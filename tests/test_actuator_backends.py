@@ -1,7 +1,8 @@
 """The two backends of the actuator model agree: the Warp chain (the simulator) and the NumPy chain (the
 workbench), both built from the same parameter file, on random batches of >= 1000 envs.
 
-* the nominal chain: ``WarpChain.step`` = ``numpy_chain.chain_step`` (P and T control, both models);
+* the nominal chain: ``WarpChain.step`` = ``numpy_chain.chain_step`` (P and T control, both models, a symmetric
+  and the four-quadrant bound mode: both ends of every bound interval);
 * every library effect: a trajectory of the Warp chain with the effect (per-env random parameters and
   motor strengths) = the workbench's ``run_chain`` over the same logged signals (the command and the
   clip bound the simulated controller produced, q, qd), output by output (tau_m, tau_j, sensor, encoders).
@@ -30,10 +31,11 @@ def _random_state(rng: np.random.Generator, n: int) -> dict[str, np.ndarray]:
             "a": f(rng.uniform(-1.2, 1.2, (n, D))), "tau_prev": f(rng.uniform(-40.0, 40.0, (n, D)))}
 
 
+@pytest.mark.parametrize("bound_mode", ["paper", "dc_motor"])
 @pytest.mark.parametrize("model", ["coupled", "direct"])
 @pytest.mark.parametrize("control_type", ["P", "T"])
-def test_nominal_step_matches_numpy(params, device, rng, model, control_type):
-    spec = ActuatorSpec.build(params, ChainUse(model=model, control_type=control_type, action_scale=(0.4,) * 5,
+def test_nominal_step_matches_numpy(params, device, rng, model, control_type, bound_mode):
+    spec = ActuatorSpec.build(params.replace(bound_mode=bound_mode), ChainUse(model=model, control_type=control_type, action_scale=(0.4,) * 5,
                                                kp=(300.0, 300.0, 150.0, 300.0, 150.0), elastic="stretch"))
     n = N_ENVS
     s = _random_state(rng, n)
@@ -49,7 +51,8 @@ def test_nominal_step_matches_numpy(params, device, rng, model, control_type):
     f64 = lambda a: a.astype(np.float64)
     ref = chain_step(spec, f64(s["q"]), f64(s["qd"]), f64(s["a"]), f64(s["tau_prev"]), K=K,
                      lam=lam if model == "coupled" else None, eps=eps, strength=strength)
-    for k in ("m_pos", "tau_cmd", "dtau", "tau_j_safe", "b_j_clip", "tau_m_bound", "tau_m", "tau_j"):
+    for k in ("m_pos", "tau_cmd", "dtau", "tau_j_safe", "tau_j_safe_lo", "b_j_clip", "b_j_clip_lo", "tau_m_bound",
+              "tau_m_bound_lo", "tau_m", "tau_j"):
         got, want = ch.buffers[k].numpy(), ref[k]
         scale = max(float(np.max(np.abs(want))), 1e-6)
         np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-4 * scale, err_msg=k)
@@ -59,6 +62,19 @@ def test_nominal_step_matches_numpy(params, device, rng, model, control_type):
 
 def _columns(spec: ActuatorSpec, eff) -> list[int]:
     return [c for c in range(spec.D) if eff.applicable(spec, c)]
+
+
+def _record(ch: WarpChain, traj: dict, keys: tuple[str, ...], device) -> dict[str, np.ndarray]:
+    """Step the Warp chain through ``traj`` (T steps) and record the named buffers, (T, N, D) each."""
+    n = traj["q"].shape[1]
+    rec = {k: np.zeros((T, n, D)) for k in keys}
+    jf = wp.zeros((n, D), dtype=float, device=device)
+    for t in range(T):
+        ch.step(wp.array(traj["q"][t], device=device), wp.array(traj["qd"][t], device=device),
+                wp.array(traj["a"][t], device=device), jf)
+        for k in rec:
+            rec[k][t] = ch.buffers[k].numpy()
+    return rec
 
 
 def _trajectory(rng: np.random.Generator, n: int) -> dict[str, np.ndarray]:
@@ -92,20 +108,15 @@ def test_effect_warp_stage_matches_numpy_stage(params, device, rng, name):
     strength = rng.uniform(0.9, 1.1, (n, D))
     ch.set_env_params(theta=th, strength=strength)
     traj = _trajectory(rng, n)
-    rec = {k: np.zeros((T, n, D)) for k in ("tau_cmd", "tau_m_bound", "tau_m", "tau_j", "tau_j_meas", "enc", "q_meas")}
-    jf = wp.zeros((n, D), dtype=float, device=device)
-    for t in range(T):
-        ch.step(wp.array(traj["q"][t], device=device), wp.array(traj["qd"][t], device=device),
-                wp.array(traj["a"][t], device=device), jf)
-        for k in rec:
-            rec[k][t] = ch.buffers[k].numpy()
+    rec = _record(ch, traj, ("tau_cmd", "tau_m_bound", "tau_m_bound_lo", "tau_m", "tau_j", "tau_j_meas", "enc",
+                             "q_meas"), device)
     assert np.abs(rec["tau_cmd"]).max() > 0.5 * peak.max()  # the commands reach the clip
     worst = {}
     for e in range(n):
         # the workbench sees what a log holds: the joint encoders' reading
         inp = ChainInputs.build(spec, tau_cmd=rec["tau_cmd"][:, e], bound=rec["tau_m_bound"][:, e],
-                                q=rec["q_meas"][:, e], qd=traj["qd"][:, e], dt=DT, elastic="stretch",
-                                strength=strength[e], tau_prev0=np.zeros(D))
+                                bound_lo=rec["tau_m_bound_lo"][:, e], q=rec["q_meas"][:, e], qd=traj["qd"][:, e], dt=DT,
+                                elastic="stretch", strength=strength[e], tau_prev0=np.zeros(D))
         sig, _ = run_chain(inp, [EffectInstance(eff, col, theta[e])])
         for k, want in (("tau_m", sig.tau_m[0]), ("tau_j_meas", sig.tau_j_meas[0]), ("enc", sig.enc[0])):
             # encoder errors are differences of motor angles of a few rad: float32 resolves ~1e-6 rad of them
@@ -115,13 +126,39 @@ def test_effect_warp_stage_matches_numpy_stage(params, device, rng, name):
         assert v < 2e-4, f"{name}@{spec.joint_names[col]}: {k} differs by {v:.2e} (relative to its scale)"
     # the effect changed something in envs away from its null (the test is not vacuous)
     base = ActuatorSpec.build(params, use, effects=())
-    inp = ChainInputs.build(base, tau_cmd=rec["tau_cmd"][:, -1], bound=rec["tau_m_bound"][:, -1], q=traj["q"][:, -1],
+    inp = ChainInputs.build(base, tau_cmd=rec["tau_cmd"][:, -1], bound=rec["tau_m_bound"][:, -1],
+                            bound_lo=rec["tau_m_bound_lo"][:, -1], q=traj["q"][:, -1],
                             qd=traj["qd"][:, -1], dt=DT, elastic="stretch", strength=strength[-1],
                             tau_prev0=np.zeros(D))
     nominal, _ = run_chain(inp, [])
     moved = sum(float(np.abs(getattr(nominal, ch_name)[0] - rec[k][:, -1]).max()) for ch_name, k in
                 (("tau_m", "tau_m"), ("tau_j_meas", "tau_j_meas"), ("enc", "enc")))
     assert moved > 0.0, f"{name}: no output differs from the nominal chain"
+
+
+def test_replay_clips_with_both_ends_of_the_bound(params, device, rng):
+    """The four-quadrant DC line gives clip intervals that need not contain 0: the workbench's replay of a
+    Warp-chain trajectory (logged command, both logged bound ends) reproduces tau_m and tau_j; with the lower
+    end dropped (a symmetric bound) it does not."""
+    spec = ActuatorSpec.build(params.replace(bound_mode="dc_motor"),
+                              ChainUse(control_type="T", action_scale=tuple(params.peak_torque), elastic="none"))
+    n = 64
+    ch = WarpChain(spec, n, device, dt=DT)
+    traj = _trajectory(rng, n)
+    traj["qd"] = (traj["qd"] * 4.0).astype(np.float32)  # beyond the no-load speeds
+    rec = _record(ch, traj, ("tau_cmd", "tau_m_bound", "tau_m_bound_lo", "tau_m", "tau_j"), device)
+    assert (rec["tau_m_bound_lo"] > 0.5).any() and (rec["tau_m_bound"] < -0.5).any()
+    moved = 0.0
+    for e in range(n):
+        kw = dict(tau_cmd=rec["tau_cmd"][:, e], bound=rec["tau_m_bound"][:, e], q=traj["q"][:, e],
+                  qd=traj["qd"][:, e], dt=DT, elastic="none", tau_prev0=np.zeros(D))
+        sig, _ = run_chain(ChainInputs.build(spec, bound_lo=rec["tau_m_bound_lo"][:, e], **kw), [])
+        for k in ("tau_m", "tau_j"):
+            np.testing.assert_allclose(getattr(sig, k)[0], rec[k][:, e], rtol=1e-5,
+                                       atol=1e-5 * float(np.abs(rec[k]).max()), err_msg=k)
+        sym, _ = run_chain(ChainInputs.build(spec, **kw), [])
+        moved = max(moved, float(np.abs(sym.tau_m[0] - rec["tau_m"][:, e]).max()))
+    assert moved > 1.0
 
 
 def test_every_builtin_effect_is_simulatable():

@@ -1,7 +1,8 @@
 """The fused actuator chain (``actuator.warp_chain.WarpChain``, one launch per substep) against the NumPy
 backend (``actuator.numpy_chain.chain_step``) and hand-derived cases: P and T control, coupled and direct
-models, elastic modes (encoder compliance), clip modes, box mappings, the ankle's own pulley radius,
-per-env parameters, the soft-limit penalty, the action stage, masked resets and input validation.
+models, elastic modes (encoder compliance), clip modes, every bound mode x delta sign x box mapping (the
+bound intervals [lo, hi] of the four-quadrant DC line included), the ankle's own pulley radius, per-env
+parameters, the soft-limit penalty, non-finite inputs, the action stage, masked resets and input validation.
 
 Both backends are built from an ``ActuatorSpec`` of the committed parameter file and a ``ChainUse``
 written in the test; the NumPy side never reads the Warp chain's state."""
@@ -15,12 +16,17 @@ import pytest
 import torch
 import warp as wp
 from conftest import N_ENVS, NUM_LEGS, D, M, assert_close32, to_wp
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from legged_tendon.actuator.numpy_chain import chain_step
+from legged_tendon.actuator.modes import BOUND_MODES, BOX_MAPPINGS, DELTA_SIGNS
 from legged_tendon.actuator.spec import ActuatorSpec, ChainUse
 from legged_tendon.actuator.warp_chain import BUFFERS, WarpChain
 
 KNEE, ANKLE = 3, 4
+BOUND_PAIRS = (("tau_j_safe_lo", "tau_j_safe"), ("b_j_clip_lo", "b_j_clip"), ("tau_m_bound_lo", "tau_m_bound"))
 T_SCALE = (60.0,) * M  # N*m per unit action in T mode: commands reach the bounds
 
 
@@ -50,9 +56,18 @@ def randomise_env_params(chain: WarpChain, rng: np.random.Generator) -> dict[str
     return env
 
 
-def random_state(rng: np.random.Generator, n: int = N_ENVS) -> dict[str, np.ndarray]:
-    return {"q": rng.uniform(-1.0, 1.0, size=(n, D)), "qd": rng.uniform(-15.0, 15.0, size=(n, D)),
+def random_state(rng: np.random.Generator, n: int = N_ENVS, qd_max: float = 15.0) -> dict[str, np.ndarray]:
+    return {"q": rng.uniform(-1.0, 1.0, size=(n, D)), "qd": rng.uniform(-qd_max, qd_max, size=(n, D)),
             "actions": rng.uniform(-1.5, 1.5, size=(n, D)), "tau_prev": rng.uniform(-50.0, 50.0, size=(n, D))}
+
+
+def with_edge_speeds(params, s: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The first rows at qd = 0, +-w_max/k (each joint's no-load speed) and beyond it (both signs)."""
+    w = np.tile(params.max_speed / params.k, NUM_LEGS)
+    edges = np.stack([0 * w, w, -w, 1.2 * w, -1.2 * w, 2.5 * w, -2.5 * w])
+    s = {k: v.copy() for k, v in s.items()}
+    s["qd"][: len(edges)] = edges
+    return s
 
 
 def step(chain: WarpChain, s: dict[str, np.ndarray], device: str, m_meas: np.ndarray | None = None):
@@ -83,6 +98,11 @@ def compare(got: dict, pen: np.ndarray, want: dict, tag: str, scales: dict | Non
     for name in BUFFERS:
         assert_close32(got[name], want[name], scale=sc.get(name), rtol=1e-4, name=f"{tag}: {name}")
     assert_close32(pen, want["penalty"], rtol=1e-4, name=f"{tag}: penalty")
+    for lo, hi in BOUND_PAIRS:  # the intervals are ordered
+        assert np.all(got[lo] <= got[hi]), f"{tag}: {lo} > {hi}"
+    # the clip: u = clip(tau_cmd, [lo, hi]) (no command effects here)
+    np.testing.assert_array_equal(got["u"], np.clip(np.nan_to_num(got["tau_cmd"], nan=0.0, posinf=0.0, neginf=0.0),
+                                                    got["tau_m_bound_lo"], got["tau_m_bound"]), err_msg=f"{tag}: u")
 
 
 def leg_apply(mat: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -114,22 +134,35 @@ def test_fused_chain_matches_reference(params, device, rng, control_type, model,
         np.testing.assert_array_equal(got["dtau"], 0.0)
         np.testing.assert_array_equal(got["enc"], 0.0)
     # the random batch reaches the clip bound in some envs and stays inside it in others
-    clipped = np.abs(got["tau_cmd"]) > got["tau_m_bound"]
+    clipped = (got["tau_cmd"] > got["tau_m_bound"]) | (got["tau_cmd"] < got["tau_m_bound_lo"])
     assert clipped.any() and (~clipped).any()
-    np.testing.assert_array_equal(got["u"], np.clip(got["tau_cmd"], -got["tau_m_bound"], got["tau_m_bound"]))
+    # the robot's bound mode (paper) is symmetric: the lower ends are the negated upper ends
+    for lo, hi in BOUND_PAIRS:
+        np.testing.assert_array_equal(got[lo], -got[hi])
 
 
-@pytest.mark.parametrize("bound_mode, box_mapping, delta_sign", [
-    ("power_conserving", "inscribed", "signed"), ("dc_motor", "abs", "signed"), ("static", "inscribed", "abs"),
-    ("paper", "inscribed", "abs")])
+@pytest.mark.parametrize("box_mapping", BOX_MAPPINGS)
+@pytest.mark.parametrize("delta_sign", DELTA_SIGNS)
+@pytest.mark.parametrize("bound_mode", BOUND_MODES)
 def test_fused_chain_bound_variants(params, device, rng, bound_mode, box_mapping, delta_sign):
+    """Every bound mode x delta sign x box mapping, P and T control, speeds up to 40 rad/s (beyond every
+    motor's no-load speed) with the edge speeds 0, +-w_max/k and beyond: both ends of every bound interval
+    equal the reference's. The reference's spec is built from the parameter file changed here."""
     p = params.replace(bound_mode=bound_mode, box_mapping=box_mapping, delta_sign=delta_sign)
     for control_type in ("P", "T"):
         chain, use = make_chain(p, device, control_type=control_type)
+        assert (chain.spec.safe_mode, chain.spec.mapping, chain.spec.signed_delta) == (
+            bound_mode, box_mapping, delta_sign == "signed")
         env = randomise_env_params(chain, rng)
-        s = random_state(rng)
+        s = with_edge_speeds(p, random_state(rng, qd_max=40.0))
         got, pen, _ = step(chain, s, device)
         compare(got, pen, reference(p, use, s, env), f"{bound_mode}/{box_mapping}/{delta_sign}/{control_type}")
+        if bound_mode == "dc_motor":  # intervals that do not contain 0, on both sides of it
+            assert np.any(got["tau_j_safe"] < -1.0) and np.any(got["tau_j_safe_lo"] > 1.0)
+            assert np.any(got["tau_m_bound"] < -1.0) and np.any(got["tau_m_bound_lo"] > 1.0)
+        else:
+            for lo, hi in BOUND_PAIRS:
+                np.testing.assert_array_equal(got[lo], -got[hi])
 
 
 def test_measured_motor_positions(params, device, rng):
@@ -186,6 +219,29 @@ def test_box_mapping_changes_the_motor_bound(params, device, rng):
     assert moved.mean() > 0.2, "the mapping barely changes the NumPy bound on the random batch"
     assert_close32(got_b["abs"] - got_b["inscribed"], ref_diff, scale=float(np.abs(ref_b["abs"]).max()), rtol=1e-4,
                    name="abs - inscribed")
+
+
+def test_box_mapping_of_an_interval_reaches_the_kernel(params, device, rng):
+    """With the DC line's intervals (not containing 0 beyond the no-load speed) the two mappings give different
+    lower AND upper motor ends, each equal to the NumPy reference of a spec with that mapping (a kernel that
+    ignored ``mapping``, or mapped only the upper end, fails here)."""
+    s = with_edge_speeds(params, random_state(rng, qd_max=25.0))
+    env = {"K": f32(rng.uniform(3e5, 1e6, size=N_ENVS)), "lam": f32(rng.uniform(0.05, 0.1, size=(N_ENVS, D))),
+           "eps": f32(rng.uniform(0.01, 0.1, size=N_ENVS)), "strength": f32(rng.uniform(0.8, 1.2, size=(N_ENVS, D)))}
+    got_b, ref_b = {}, {}
+    for mapping in BOX_MAPPINGS:
+        p = params.replace(bound_mode="dc_motor", box_mapping=mapping)
+        chain, use = make_chain(p, device, control_type="T")
+        chain.set_env_params(**env)
+        got, pen, _ = step(chain, s, device)
+        want = reference(p, use, s, env)
+        compare(got, pen, want, f"dc_motor/{mapping}")
+        got_b[mapping] = (got["tau_m_bound_lo"], got["tau_m_bound"])
+        ref_b[mapping] = (want["tau_m_bound_lo"], want["tau_m_bound"])
+    for end in (0, 1):
+        diff = ref_b["abs"][end] - ref_b["inscribed"][end]
+        assert np.mean(np.abs(diff) > 1.0) > 0.2, f"end {end}: the mapping barely changes the interval"
+        assert_close32(got_b["abs"][end] - got_b["inscribed"][end], diff, scale=60.0, rtol=1e-4, name=f"end {end}")
 
 
 # ---------------------------------------------------------------------------------------- ankle radius
@@ -305,6 +361,93 @@ def test_direct_model_clips_at_joint_peak_and_penalty_is_linear(params, device):
     np.testing.assert_allclose(pen[1], (1000.0 - 0.95 * peak_j).reshape(NUM_LEGS, M).sum(1), rtol=1e-5)
     np.testing.assert_array_equal(got["e1"], 0.0)
     np.testing.assert_array_equal(got["dtau_e"], 0.0)
+
+
+def test_dc_motor_clip_is_the_four_quadrant_line(params, device):
+    """Direct model (A = I, motor peak = k tau_pk = 180 N*m at the knee), bound mode dc_motor, T control, no
+    torque error: the knee's clip interval is the torque-speed line [-180 min(1, 1 + qd/10),
+    180 min(1, 1 - qd/10)] N*m. Env 0, qd = 5 rad/s: [-180, 90]; +200 N*m -> 90 (penalty: centre -45,
+    half-width 135, 200 - (-45 + 0.95 * 135) = 116.75), on the right knee -200 -> -180 (penalty
+    |-200 + 45| - 128.25 = 26.75). Env 1, qd = 12 rad/s (beyond the no-load speed 10): [-180, -36]: a zero
+    command is clipped to -36 (the motor can only brake there; penalty |0 + 108| - 0.95 * 72 = 39.6 per knee)."""
+    p = params.replace(bound_mode="dc_motor")
+    chain, _ = make_chain(p, device, n=2, control_type="T", model="direct", action_scale=(1.0,) * M)
+    qd, actions = np.zeros((2, D)), np.zeros((2, D))
+    qd[0, [KNEE, M + KNEE]] = 5.0
+    qd[1, [KNEE, M + KNEE]] = 12.0
+    actions[0, KNEE], actions[0, M + KNEE] = 200.0, -200.0
+    s = {"q": np.zeros((2, D)), "qd": qd, "actions": actions, "tau_prev": np.zeros((2, D))}
+    got, pen, joint_f = step(chain, s, device)
+    for name in ("b_j_clip", "tau_m_bound", "tau_j_safe"):
+        np.testing.assert_allclose(got[name][:, [KNEE, M + KNEE]], [[90.0, 90.0], [-36.0, -36.0]], rtol=1e-6)
+        np.testing.assert_allclose(got[name + "_lo"][:, [KNEE, M + KNEE]], -180.0, rtol=1e-6)
+    np.testing.assert_allclose(joint_f[0, [KNEE, M + KNEE]], [90.0, -180.0], rtol=1e-6)
+    np.testing.assert_allclose(joint_f[1, [KNEE, M + KNEE]], [-36.0, -36.0], rtol=1e-6)
+    np.testing.assert_allclose(pen[0], [116.75, 26.75], rtol=1e-5)
+    np.testing.assert_allclose(pen[1], [39.6, 39.6], rtol=1e-5)
+    # the other joints are at rest: [-k tau_pk, k tau_pk], nothing clipped
+    rest = [c for c in range(D) if c % M != KNEE]
+    np.testing.assert_allclose(got["tau_m_bound"][:, rest], np.tile(np.tile(p.k * p.peak_torque, NUM_LEGS)[rest], (2, 1)))
+    np.testing.assert_array_equal(joint_f[:, rest], 0.0)
+
+
+def test_nonfinite_inputs(params, device, rng):
+    """NaN / inf in q, qd, the actions, the previous torque and a per-env eps overwritten with 0 or NaN (the
+    owner may write the device arrays directly): the chain equals its reference (NaN where the reference has
+    NaN), a joint with an unknown speed gets the bound [0, 0], the clipped command stays inside the motor
+    interval, and joint_f stays finite."""
+    n = 64
+    for bound_mode, control_type in itertools.product(("paper", "dc_motor"), ("P", "T")):
+        p = params.replace(bound_mode=bound_mode)
+        chain, use = make_chain(p, device, n=n, control_type=control_type)
+        env = randomise_env_params(chain, rng)
+        s = random_state(rng, n, qd_max=25.0)
+        s["qd"][0, KNEE], s["qd"][1, ANKLE + M], s["qd"][2, 0] = np.nan, np.inf, -np.inf
+        s["q"][3, 1], s["q"][4, KNEE] = np.nan, np.inf
+        s["actions"][5, 2], s["actions"][6, 7] = np.nan, np.inf
+        s["tau_prev"][7, KNEE] = np.nan
+        env["eps"][8], env["eps"][9] = 0.0, np.nan
+        chain.eps.assign(env["eps"].astype(np.float32))  # bypasses set_env_params' check on purpose
+        with np.errstate(invalid="ignore", over="ignore"):
+            want = reference(p, use, s, env)
+            got, pen, joint_f = step(chain, s, device)
+        tag = f"non-finite {bound_mode}/{control_type}"
+        fin = lambda x: np.abs(x[np.isfinite(x)]).max(initial=0.0)
+        pos = fin(want["m_pos"]) + fin(want["m_target"])
+        scales = {"e1": pos, "e2": pos, "dtau_e": 1e6 * 0.015**2 * pos}
+        for name in BUFFERS:  # NaN exactly where the reference has NaN, the finite entries equal
+            ok = np.isfinite(want[name])
+            np.testing.assert_array_equal(np.isfinite(got[name]), ok, err_msg=f"{tag}: {name}")
+            assert_close32(got[name][ok], want[name][ok], scale=scales.get(name, fin(want[name])), rtol=1e-4,
+                           name=f"{tag}: {name}")
+        assert np.isfinite(joint_f).all() and np.isfinite(pen).all()
+        for lo, hi in BOUND_PAIRS:
+            assert np.isfinite(got[lo]).all() and np.isfinite(got[hi]).all() and np.all(got[lo] <= got[hi])
+        assert np.all(got["u"] <= got["tau_m_bound"]) and np.all(got["u"] >= got["tau_m_bound_lo"])
+        for e, c in ((0, KNEE), (1, ANKLE + M), (2, 0)):
+            assert got["tau_j_safe"][e, c] == got["tau_j_safe_lo"][e, c] == 0.0, (tag, e, c)
+        np.testing.assert_array_equal(got["tau_j_safe"][8:10], 0.0)  # eps 0 / NaN: no torque allowed
+        np.testing.assert_array_equal(got["b_j_clip_lo"][8:10], 0.0)
+        np.testing.assert_allclose(pen[:, :], want["penalty"], rtol=1e-4, atol=1e-3)
+
+
+@settings(max_examples=15, deadline=None)
+@given(qd=arrays(np.float64, (8, D), elements=st.one_of(st.floats(-60.0, 60.0),
+                                                        st.sampled_from([np.nan, np.inf, -np.inf]))),
+       actions=arrays(np.float64, (8, D), elements=st.one_of(st.floats(-10.0, 10.0),
+                                                             st.sampled_from([np.nan, np.inf]))),
+       mode=st.sampled_from(BOUND_MODES), delta=st.sampled_from(DELTA_SIGNS), mapping=st.sampled_from(BOX_MAPPINGS))
+def test_clipped_torque_stays_inside_the_motor_interval(params, device, qd, actions, mode, delta, mapping):
+    """Any speed (NaN / inf included) and any command, every mode x delta sign x mapping: the clipped command u
+    lies in [tau_m_bound_lo, tau_m_bound] and |u| <= the motor peak."""
+    p = params.replace(bound_mode=mode, delta_sign=delta, box_mapping=mapping)
+    chain, _ = make_chain(p, device, n=8, control_type="T")
+    s = {"q": np.zeros((8, D)), "qd": qd, "actions": actions, "tau_prev": np.full((8, D), 20.0)}
+    got, pen, joint_f = step(chain, s, device)
+    peak = np.tile(p.peak_torque, NUM_LEGS).astype(np.float32)
+    assert np.all(got["tau_m_bound_lo"] <= got["u"]) and np.all(got["u"] <= got["tau_m_bound"])
+    assert np.all(np.abs(got["u"]) <= peak) and np.all(np.abs(got["tau_m_bound_lo"]) <= peak)
+    assert np.isfinite(joint_f).all() and np.isfinite(pen).all()
 
 
 def test_static_clip_mode_uses_peak_only(params, device, rng):

@@ -196,3 +196,86 @@ def test_bad_actuator_file_is_a_one_line_error_before_any_run_folder(capsys, tmp
     for n in needles:
         assert n in errors[0], (n, errors[0])
     assert not logs.exists()  # nothing was created
+
+
+# ---------------------------------------------------------------------------------------- one-line errors (issue 13)
+def _run_script(script, argv: list[str], capsys) -> tuple[int, str]:
+    """(exit status, stderr) of train.py / play.py main: argparse-style exits and returned codes alike."""
+    try:
+        code = script.main(argv)
+    except SystemExit as exc:
+        code = exc.code
+    return code, capsys.readouterr().err
+
+
+def _assert_one_line(err: str, *needles: str) -> str:
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1, err  # no usage block, no traceback, no warning around it
+    assert "error:" in lines[0] and "Traceback" not in err, err
+    for n in needles:
+        assert n in lines[0], (n, lines[0])
+    return lines[0]
+
+
+@pytest.mark.parametrize("script, prog", [(train_script, "train.py"), (play_script, "play.py")], ids=["train", "play"])
+@pytest.mark.parametrize("item, needles", [
+    ("env.rewards.scales.alvie=1.0", ("rewards.scales.alvie", "unknown reward term", "alive")),  # misspelled reward
+    ("train.algorithm.learning_rate=fast", ("algorithm.learning_rate", "expected a number", "'fast'")),
+    ("env.rewards.scales.jump_height=nan", ("rewards.scales.jump_height", "finite")),
+    ("env.rewards.scales.alive=abc", ("rewards.scales.alive", "'abc'")),
+    ("env.observations.policy=('dof_pos', 'dof_pso')", ("observations.policy", "dof_pso")),
+    ("env.env.num_envs=inf", ("env.num_envs", "finite")),
+])
+def test_bad_set_values_are_one_line_before_any_run_folder(capsys, tmp_path, script, prog, item, needles):
+    logs = tmp_path / "logs"
+    code, err = _run_script(script, ["--device", "cpu", "--num_envs", "2", "--max_iterations", "1",
+                                     "--set", item, "--log_root", str(logs)], capsys)
+    assert code == 2
+    line = _assert_one_line(err, *needles)
+    assert line.startswith(f"{prog}: error: --set: ")
+    assert not logs.exists()  # no run folder, not even an empty one
+
+
+@pytest.mark.parametrize("script", [train_script, play_script], ids=["train", "play"])
+def test_usage_errors_are_one_line(capsys, script):
+    code, err = _run_script(script, ["--num_envs", "four", "--device", "cpu"], capsys)
+    assert code == 2
+    _assert_one_line(err, "--num_envs", "'four'")
+    code, err = _run_script(script, ["--no_such_flag"], capsys)
+    assert code == 2
+    _assert_one_line(err, "--no_such_flag")
+
+
+def _fake_run(root, name="2026-01-01_00-00-00_old", its=(0, 4)):
+    run = root / "biped_jump" / name
+    run.mkdir(parents=True)
+    for it in its:
+        torch.save({"iter": it, "infos": None}, run / f"model_{it}.pt")
+    return run
+
+
+@pytest.mark.parametrize("script", [train_script, play_script], ids=["train", "play"])
+@pytest.mark.parametrize("case", ["no_run", "bad_load_run", "missing_checkpoint"])
+def test_run_and_checkpoint_errors_are_one_line(capsys, tmp_path, script, case):
+    run = _fake_run(tmp_path) if case != "no_run" else None
+    argv = ["--device", "cpu", "--num_envs", "2", "--log_root", str(tmp_path)]
+    argv += ["--resume"] if script is train_script else ["--seconds", "0.1"]
+    needles = {"no_run": ("no runs with checkpoints",), "bad_load_run": ("--load_run", "'nope'"),
+               "missing_checkpoint": ("--checkpoint", "model_7.pt does not exist")}[case]
+    if case == "bad_load_run":
+        argv += ["--load_run", "nope"]
+    if case == "missing_checkpoint":
+        argv += ["--load_run", str(run), "--checkpoint", "7"]
+    before = sorted(p.name for p in tmp_path.rglob("*"))
+    code, err = _run_script(script, argv, capsys)
+    assert code == 2
+    line = _assert_one_line(err, *needles)
+    if script is train_script:
+        assert line.startswith("train.py: error: --resume: ")
+    assert sorted(p.name for p in tmp_path.rglob("*")) == before  # nothing created
+
+
+def test_help_says_max_iterations_on_resume_means_more():
+    text = " ".join(cli.base_parser("test").format_help().split())
+    assert "with --resume: this many MORE iterations after the checkpoint's" in text
+    assert "newest intact model_<it>.pt" in text

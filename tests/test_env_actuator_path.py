@@ -54,7 +54,8 @@ ANKLE_R_M = 0.011  # m, the ankle motor pulley of the changed file (actuators.to
 POLICY = (("base_ang_vel", 3), ("projected_gravity", 3), ("dof_pos", D), ("dof_vel", D), ("actions", D), ("phase", 2))
 # buffers the chain fills (at least these; the reference's keys, minus the per-leg penalty)
 BUFFER_NAMES = {"q_target", "tau_pd", "m_pos", "m_vel", "m_target", "enc", "e1", "e2", "dtau_e", "dtau", "tau_cmd", "u",
-                "tau_j_safe", "b_j_clip", "tau_m_bound", "tau_m", "tau_j", "tau_j_meas"}
+                "tau_j_safe", "tau_j_safe_lo", "b_j_clip", "b_j_clip_lo", "tau_m_bound", "tau_m_bound_lo", "tau_m", "tau_j",
+                "tau_j_meas"}
 
 # variant -> (task, extra env overrides, actuator file key or None = actuators.toml)
 VARIANTS = {
@@ -339,9 +340,12 @@ def test_clip_bound_per_task(task_env, files):
     safe = env.act["tau_j_safe"].numpy()
     if name == "biped_jump_static":
         np.testing.assert_allclose(b, peak_j, rtol=1e-6)
+        np.testing.assert_allclose(env.act["b_j_clip_lo"].numpy(), -peak_j, rtol=1e-6)
     else:
         np.testing.assert_array_equal(b, safe)
+        np.testing.assert_array_equal(env.act["b_j_clip_lo"].numpy(), env.act["tau_j_safe_lo"].numpy())
     assert (safe <= peak_j + 1e-4).all()
+    np.testing.assert_array_equal(env.act["tau_j_safe_lo"].numpy(), -safe)  # paper: a symmetric bound
     # at speed the dynamic bound drops well below the peak torque: only the static clip ignores it
     s = random_state(21, qd_max=25.0)
     got = standalone(env, s)
@@ -367,8 +371,8 @@ def test_applied_torques_follow_clip_strength_attenuation_and_map(task_env):
     warm_up(env, steps=3, seed=4)
     a = {k: v.numpy().astype(np.float64) for k, v in env.act.items()}
     att = np.ones((N, D)) if name == "biped_jump_direct" else 1.0 - env.chain_lam.numpy()
-    np.testing.assert_allclose(a["u"], np.clip(a["tau_cmd"], -a["tau_m_bound"], a["tau_m_bound"]), rtol=1e-6, atol=1e-6)
-    want_m = np.clip(a["tau_cmd"], -a["tau_m_bound"], a["tau_m_bound"]) * f64(env.chain.strength) * att
+    np.testing.assert_allclose(a["u"], np.clip(a["tau_cmd"], a["tau_m_bound_lo"], a["tau_m_bound"]), rtol=1e-6, atol=1e-6)
+    want_m = np.clip(a["tau_cmd"], a["tau_m_bound_lo"], a["tau_m_bound"]) * f64(env.chain.strength) * att
     np.testing.assert_allclose(a["tau_m"], want_m, rtol=1e-5, atol=1e-5)
     A = np.eye(M) if name == "biped_jump_direct" else PARAMS.torque_map()
     want_j = np.einsum("ij,nlj->nli", A, a["tau_m"].reshape(N, 2, M)).reshape(N, D)
@@ -427,8 +431,15 @@ def test_bound_mode_override_reaches_the_chain(envs, files, mode):
     default = reference(spec_default, env, st["q"], st["qd"], st["actions"], st["tau_prev"])
     assert_close32(got["tau_j_safe"], want["tau_j_safe"], rtol=1e-4, name=f"tau_j_safe ({mode}, stand-alone)")
     assert_close32(got["b_j_clip"], want["b_j_clip"], rtol=1e-4, name=f"b_j_clip ({mode}, stand-alone)")
+    for end in ("tau_j_safe_lo", "b_j_clip_lo", "tau_m_bound_lo", "tau_m_bound"):
+        assert_close32(got[end], want[end], rtol=1e-4, name=f"{end} ({mode}, stand-alone)")
     assert np.abs(want["tau_j_safe"] - default["tau_j_safe"]).max() > 10.0
     assert np.abs(got["tau_j_safe"] - default["tau_j_safe"]).max() > 10.0
+    if mode == "dc_motor":  # the four-quadrant line: the lower end is not the negated upper end
+        assert np.abs(got["tau_j_safe_lo"] + got["tau_j_safe"]).max() > 10.0
+        assert np.abs(want["tau_j_safe_lo"] - default["tau_j_safe_lo"]).max() > 10.0
+    else:
+        np.testing.assert_array_equal(got["tau_j_safe_lo"], -got["tau_j_safe"])
 
 
 def test_ankle_pulley_radius_comes_from_the_file(envs, files):
@@ -489,8 +500,9 @@ def test_plant_file_effects_reach_the_chain(envs):
     assert cols("tendon_stiffness") == sorted(KNEE + ANKLE)
     for name in ("dead_zone", "coulomb_viscous", "delay"):
         assert cols(name) == list(range(D)), name
-    values = {"dead_zone": {"delta": 1.0}, "coulomb_viscous": {"F_c": 2.0, "b": 0.3}, "tendon_stiffness": {"s": 0.8},
-              "delay": {"d": 0.02}}  # the plant file's numbers
+    # the plant file's numbers (coulomb_viscous' width v_c is not in the file: its default, 0.05 rad/s)
+    values = {"dead_zone": {"delta": 1.0}, "coulomb_viscous": {"F_c": 2.0, "b": 0.3, "v_c": 0.05},
+              "tendon_stiffness": {"s": 0.8}, "delay": {"d": 0.02}}
     for e in effects:
         want = values[e.name]
         assert {p.name: float(v) for p, v in zip(e.effect.params, e.theta)} == pytest.approx(want), e.name

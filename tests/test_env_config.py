@@ -283,6 +283,13 @@ def test_bad_value_types_are_named(key, value, named):
         resolve(LeggedRobotCfg, {key: value})
 
 
+def test_tri_state_auto_option_takes_bools_and_strings():
+    for v in (True, False, "auto"):
+        assert resolve(LeggedRobotCfg, {"sim.compile_post_physics": v}).sim.compile_post_physics == v
+    with pytest.raises(ConfigError, match="sim[.]compile_post_physics.*expected a string"):
+        resolve(LeggedRobotCfg, {"sim.compile_post_physics": 1.5})
+
+
 def test_integers_stay_integers_and_ints_become_floats():
     cfg = resolve(LeggedRobotCfg, {"control.decimation": 2.0, "sim.physics_dt": 1})
     assert cfg.control.decimation == 2 and type(cfg.control.decimation) is int

@@ -165,3 +165,16 @@ def test_two_concurrent_workers_with_a_time_budget(tmp_path):
     assert got[0].rollouts is not None and got[0].rollouts[1].channels["q"].shape[1] == 2  # first seed: figures
     assert got[1].rollouts is None
     assert not part_path(tmp_path, "biped_jump_static", 1).exists()
+
+
+def test_default_out_is_under_the_log_root(monkeypatch, capsys, tmp_path):
+    """Without --out the results go to <log root>/experiments, the log root as for train.py
+    ($LEGGED_TENDON_LOG_ROOT here): a log root that is a file is named in the --out error."""
+    root = tmp_path / "root"
+    root.write_text("not a folder")
+    monkeypatch.setenv("LEGGED_TENDON_LOG_ROOT", str(root))
+    with pytest.raises(SystemExit) as exc:
+        main(["--smoke", "--device", "cpu"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert f"--out: {root / 'experiments'}: a parent is not a folder" in err

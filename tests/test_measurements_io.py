@@ -195,6 +195,23 @@ def test_writer_validates_unless_told_not_to(tmp_path):
     assert np.isnan(read_log(tmp_path / "bad.h5", validate=False).channels["q"][5, 0])
 
 
+@pytest.mark.parametrize("suffix", FORMATS)
+def test_writer_never_rewrites_a_declared_unit(tmp_path, suffix):
+    """validate=False writes what the log says: units.q = "deg" stays "deg" in the file (provenance kept), and
+    reading it back with validation refuses it naming the channel and both units."""
+    log = full_log().subset(["q", "qd"])
+    log.meta["units"] = {"q": "deg", "qd": "rad/s"}
+    with pytest.raises(LogError, match="'q': metadata unit 'deg' but the schema requires 'rad'"):
+        write_log(log, tmp_path / f"refused{suffix}")  # validating writer: refused, nothing written
+    assert not list(tmp_path.iterdir())
+    path = write_log(log, tmp_path / f"deg{suffix}", validate=False)
+    back = read_log(path, validate=False)
+    assert back.meta["units"] == {"time": "s", "q": "deg", "qd": "rad/s"}
+    assert log.meta["units"] == {"q": "deg", "qd": "rad/s"}  # the input log untouched
+    with pytest.raises(LogError, match=r"channel 'q': metadata unit 'deg' but the schema requires 'rad'"):
+        read_log(path)
+
+
 def test_writer_argument_errors(tmp_path):
     with pytest.raises(LogError, match="cannot write .mcap"):
         write_log(full_log(), tmp_path / "run.mcap")

@@ -1,6 +1,6 @@
 """The log schema table, metadata helpers and the Log container (copy semantics, slicing, subsets).
 
-Expected values are written out here (the channel table of issue #4), not taken from the code.
+Expected values are written out here (the schema's channel table), not taken from the code.
 """
 
 from __future__ import annotations
@@ -21,12 +21,14 @@ from legged_tendon.measurements import (
     make_meta,
 )
 
-# (width, unit) per channel as specified in issue #4.
+# (width, unit) per channel, written out here (the schema's specification), not read from the code.
 EXPECTED_TABLE = {
     "time": (None, "s"),
     "q": ("D", "rad"), "qd": ("D", "rad/s"), "m_pos": ("D", "rad"), "m_vel": ("D", "rad/s"),
     "m_target": ("D", "rad"), "q_target": ("D", "rad"), "tau_cmd": ("D", "N*m"), "tau_m": ("D", "N*m"),
-    "tau_j": ("D", "N*m"), "tau_j_safe": ("D", "N*m"), "tau_m_bound": ("D", "N*m"), "actions": ("D", "1"),
+    "tau_j": ("D", "N*m"), "tau_j_safe": ("D", "N*m"), "tau_m_bound": ("D", "N*m"),
+    "actions": ("D", "1"),
+    "tau_j_safe_lo": ("D", "N*m"), "tau_m_bound_lo": ("D", "N*m"),  # lower ends of the bound intervals
     "base_pos": (3, "m"), "base_quat": (4, "1"), "base_lin_vel": (3, "m/s"), "base_ang_vel": (3, "rad/s"),
     "foot_force": (2, "N"), "contact": (2, "0/1"),
 }

@@ -307,6 +307,29 @@ def test_csv_truncated_last_row(tmp_path):
     _read_raises(p, "truncated file: last row (line 3) ends in an empty value")
 
 
+def test_csv_cut_inside_its_last_number(tmp_path):
+    """A file cut inside the last value of its last row has all its fields (37.31 cut to 3 parses): a last row
+    without a line end is left out with a warning naming the file, the line and the value (never read as 3.0);
+    the file is not changed; a file whose only data row has no line end is refused."""
+    from legged_tendon.measurements import LogWarning
+
+    p = tmp_path / "run.csv"
+    Path(str(p) + ".meta.json").write_text(_meta_json())
+    whole = "time,x_a,x_b\n0.0,1.5,2.25\n0.02,3.5,37.31\n"
+    p.write_text(whole)
+    np.testing.assert_array_equal(read_log(p).channels["x_b"][:, 0], [2.25, 37.31])
+    for text, value in ((whole[:-5], "'3'"), (whole[:-1], "'37.31'"),  # cut "...,37.31\n" -> "...,3"; no newline
+                        (whole.replace("\n", "\r\n")[:-6], "'3'")):  # Windows line ends, cut the same way
+        p.write_bytes(text.encode())
+        with pytest.warns(LogWarning, match=r"run.csv: truncated file\? last row \(line 3\) has no line end") as rec:
+            log = read_log(p)
+        assert value in str(rec[0].message) and "left out (1 rows read" in str(rec[0].message)
+        np.testing.assert_array_equal(log.channels["x_b"][:, 0], [2.25])  # the cut row is not read as 3.0
+        assert p.read_bytes() == text.encode()  # the file is untouched
+    p.write_text("time,x_a,x_b\n0.0,1.5,2.2")  # the only data row: nothing would be left
+    _read_raises(p, "(line 2) has no line end", "'2.2'", "add one if the file is complete")
+
+
 def test_csv_row_errors(tmp_path):
     p = tmp_path / "run.csv"
     _write_csv(p, "time,x_a", ["0.0,1", "0.02,1,9", "0.04,2"], _meta_json())

@@ -225,12 +225,16 @@ def test_commands_over_the_soft_bound_reach_the_reward_as_a_penalty(env):
     actions[1:] = 5.0
     saved = env.chain.tau_prev.numpy().copy()
     scratch = wp.zeros((N, D), dtype=float, device="cpu")
+    env.joint_qd.zero_()  # at rest with no torque memory: the bound is the same for both signs of the command
+    env.chain.tau_prev.zero_()
     try:
         env.chain.step(env.dof_pos, env.dof_vel, actions, scratch)
     finally:
         env.chain.tau_prev.assign(saved)
-    cmd, bound = env.act["tau_cmd"].double(), env.act["tau_m_bound"].double()
-    want = (cmd.abs() - 0.95 * bound).clamp(min=0.0).sum(1)
+    cmd, hi = env.act["tau_cmd"].double(), env.act["tau_m_bound"].double()
+    lo = env.act["tau_m_bound_lo"].double() if "tau_m_bound_lo" in env.act else -hi
+    torch.testing.assert_close(lo, -hi)  # paper bound mode at rest: symmetric, [-b, b]
+    want = (cmd.abs() - 0.95 * hi).clamp(min=0.0).sum(1)
     assert float(want[0]) == 0.0 and bool((want[1:] > 10.0).all()), want
     got = env._reward_torque_limits()
     torch.testing.assert_close(got.double(), want, rtol=1e-5, atol=1e-4)

@@ -128,6 +128,34 @@ def test_torque_overshoot_counts_command_above_bound():
     assert m["torque_overshoot"] == pytest.approx((20.0 / (T * D) + 0.0) / 2, abs=1e-12)
 
 
+def test_interval_bounds_use_both_ends():
+    """With the lower ends recorded (the four-quadrant DC line gives intervals that need not contain 0) a
+    sample is over the safe bound when tau_j is outside [tau_j_safe_lo, tau_j_safe], and the overshoot is the
+    command's distance outside [tau_m_bound_lo, tau_m_bound]. Without them the bounds are symmetric."""
+    ro = make_rollout()
+    c = ro.channels
+    base = jump_metrics(ro)
+    # every sample's safe interval [-20, 10]: the baseline tau_j = 5 stays inside, the hand-placed -11 (env 1)
+    # and -8 are now inside too, 11 / 12 / 15 stay over
+    c["tau_j_safe_lo"] = np.full((T, N, D), -20.0)
+    m = jump_metrics(ro)
+    assert m["over_bound_share"] == pytest.approx((6 / (T * D) + 1 / (T * D)) / 2, abs=1e-12)
+    assert base["over_bound_share"] == pytest.approx((6 / (T * D) + 2 / (T * D)) / 2, abs=1e-12)
+    # a one-sided interval [6, 10]: every baseline sample (5 N*m) is now under its lower end
+    c["tau_j_safe_lo"] = np.full((T, N, D), 6.0)
+    m = jump_metrics(ro)
+    under = (c["tau_j"] < 6.0 - 1e-6) | (c["tau_j"] > SAFE + 1e-6)
+    assert m["over_bound_share"] == pytest.approx(under.mean(axis=(0, 2)).mean(), abs=1e-12)
+    assert m["over_bound_share"] > 0.9
+    # motor interval [-80, -30]: a zero command is 30 N*m above it, -100 is 20 N*m below it
+    c["tau_m_bound_lo"] = np.full((T, N, D), -80.0)
+    c["tau_m_bound"] = np.full((T, N, D), -30.0)
+    c["tau_cmd"][10, 0, 0] = -100.0
+    m = jump_metrics(ro)
+    env0 = (30.0 * (T * D - 1) + 20.0) / (T * D)
+    assert m["torque_overshoot"] == pytest.approx((env0 + 30.0) / 2, rel=1e-12)
+
+
 def test_no_flight_gives_zeros():
     ro = make_rollout()
     ro.channels["contact"][:] = 1.0

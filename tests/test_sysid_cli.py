@@ -99,6 +99,40 @@ def test_one_line_errors(argv, msg, log_path, tmp_path, capsys):
     assert len(lines) == 1 and lines[0].startswith("workbench.py: error: ") and msg in lines[0], err
 
 
+@pytest.mark.parametrize("argv, msg", [
+    (["compare", "--log", "{log}", "--json", "{tmp}"], "--json: {tmp} is a folder"),
+    (["compare", "--log", "{log}", "--json", "{tmp}/missing/c.json"], "folder {tmp}/missing does not exist"),
+    (["refit", "--log", "{log}", "--effect", "delay", "--joint", "left_knee_pitch", "--export", "{tmp}/no/fit.toml"],
+     "--export: {tmp}/no/fit.toml: folder {tmp}/no does not exist"),
+    (["export", "--log", "{log}", "--out", "{tmp}"], "--out: {tmp} is a folder"),
+    (["generate", "--out", "{tmp}/missing/x.npz"], "--out: {tmp}/missing/x.npz: folder"),
+    (["compare", "--log", "{log}", "--params", "{tmp}"], "{tmp}: Is a directory"),  # an OSError, one line too
+    (["diagnose", "--log", "{log}", "--top", "0"], "--top must be >= 1, got 0"),
+    (["coverage", "--effect", "delay", "--seeds", "0"], "--seeds must be >= 1, got 0"),
+])
+def test_bad_paths_are_one_line_errors_before_any_work(argv, msg, log_path, tmp_path, capsys):
+    sub = lambda a: a.replace("{log}", str(log_path)).replace("{tmp}", str(tmp_path))
+    rc, out, err = _run([sub(a) for a in argv], capsys)
+    assert rc == 2 and not out  # nothing was computed
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("workbench.py: error: ") and sub(msg) in lines[0], err
+
+
+@pytest.mark.parametrize("argv, msg", [
+    (["compare"], "the following arguments are required: --log"),
+    (["bogus"], "invalid choice: 'bogus'"),
+    (["generate", "--out", "x.npz", "--duration", "nan"], "--duration: expected a finite value > 0, got 'nan'"),
+    (["generate", "--out", "x.npz", "--effect", "delay", "--effect-params", "d=inf"], "d: expected a finite number"),
+    (["diagnose", "--log", "x.npz", "--top", "many"], "--top: invalid int value: 'many'"),
+])
+def test_usage_errors_are_one_line(argv, msg, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "error: " in lines[0] and msg in lines[0], lines  # no usage block
+
+
 def test_malformed_file_is_rejected(tmp_path, log_path, capsys):
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"\x00" * 100)

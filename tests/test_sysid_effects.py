@@ -186,7 +186,9 @@ def test_strength_scales_torques_and_tau_prev0_sets_first_stretch(params, rng):
 
 
 def _one(inp, name, j, theta):
-    sig, _ = run_chain(inp, [EffectInstance(get_effect(name), j, np.asarray(theta, float))])
+    """The chain with one effect added; ``theta`` a name -> value dict (others at their null) or a full vector."""
+    theta = theta if isinstance(theta, dict) else np.asarray(theta, float)
+    sig, _ = run_chain(inp, [EffectInstance(get_effect(name), j, theta)])
     return sig
 
 
@@ -270,8 +272,11 @@ def test_transmission_and_joint_equations(params, rng):
     np.testing.assert_allclose(sig.tau_j_meas[0, :, j], tau_j[:, j] - 0.1 * np.maximum(5.0, np.abs(tau_j[:, j])) * s,
                                rtol=1e-12)
     # Coulomb + viscous, Stribeck
-    sig = _one(inp, "coulomb_viscous", j, [2.0, 0.5])
+    sig = _one(inp, "coulomb_viscous", j, {"F_c": 2.0, "b": 0.5})  # v_c at its default SIGN_VELOCITY
     np.testing.assert_allclose(sig.tau_j_meas[0, :, j], tau_j[:, j] - 2.0 * s - 0.5 * inp.qd[:, j], rtol=1e-12)
+    sig = _one(inp, "coulomb_viscous", j, {"F_c": 2.0, "b": 0.5, "v_c": 0.1})  # a fitted sign width
+    np.testing.assert_allclose(sig.tau_j_meas[0, :, j],
+                               tau_j[:, j] - 2.0 * np.tanh(inp.qd[:, j] / 0.1) - 0.5 * inp.qd[:, j], rtol=1e-12)
     sig = _one(inp, "stribeck", j, [1.0, 2.0, 0.3, 0.4])
     fr = (1.0 + 2.0 * np.exp(-(inp.qd[:, j] / 0.3) ** 2)) * s + 0.4 * inp.qd[:, j]
     np.testing.assert_allclose(sig.tau_j_meas[0, :, j], tau_j[:, j] - fr, rtol=1e-12)
@@ -325,7 +330,7 @@ def test_signatures(params, rng):
     nominal, _ = run_chain(inp, [])
     j = 3
     # Coulomb + viscous friction: corr(r, sign(qd)) of r = -F_c sgn(qd) - b qd
-    view = _view(inp, _one(inp, "coulomb_viscous", j, [2.0, 0.5]), nominal, ("tau_j",))
+    view = _view(inp, _one(inp, "coulomb_viscous", j, {"F_c": 2.0, "b": 0.5}), nominal, ("tau_j",))
     ev = signature("coulomb_viscous", view, j)
     qd = inp.qd[:, j]
     want = np.corrcoef(-2.0 * np.tanh(qd / SIGN_VELOCITY) - 0.5 * qd, np.sign(qd))[0, 1]

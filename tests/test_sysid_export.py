@@ -123,7 +123,8 @@ def test_loader_accepts_effects_and_instances_are_built(params, tmp_path):
     loaded = load_actuator_params(_file(tmp_path, params, EFFECTS_OK))
     (inst,) = effects_from_params(loaded, NAMES)
     assert inst.name == "coulomb_viscous" and inst.joint == 3
-    assert inst.theta.tolist() == [1.5, 0.2]
+    # the named parameters as written, the others (v_c) at their null
+    assert inst.effect.to_dict(inst.theta) == {**inst.effect.to_dict(inst.effect.null()), "F_c": 1.5, "b": 0.2}
 
 
 @pytest.mark.parametrize("extra, msg", [

@@ -36,6 +36,8 @@ CASES = {
     "capstan_friction": "right_knee_pitch", "coulomb_viscous": "left_hip_pitch", "stribeck": "right_hip_roll",
     "sensor_offset_scale": "left_ankle_pitch", "tendon_stiffness": "right_ankle_pitch",
     "tendon_slack": "left_knee_pitch", "backlash": "right_hip_yaw",
+    "cogging": "right_knee_pitch", "thermal_derating": "left_hip_pitch", "joint_spring": "right_hip_roll",
+    "joint_encoder_scale": "left_hip_yaw",
 }
 
 

@@ -201,12 +201,14 @@ def test_effect_candidates():
              {"coulomb_viscous@right_hip_roll": {"b": 0.5}, "coulomb_viscous@left_knee_pitch": {"F_c": 1.0}}]
     full_spec = candidate_spec(spec, cands)
     assert [(i.name, i.joint) for i in full_spec.effects] == [("coulomb_viscous", 3), ("coulomb_viscous", 6)]
-    assert all(np.array_equal(i.theta, [0.0, 0.0]) for i in full_spec.effects)
+    cv = get_effect("coulomb_viscous")
+    assert all(np.array_equal(i.theta, cv.null()) for i in full_spec.effects)
     assert candidate_spec(spec, [{"strength": 0.9}]) is spec
     th = [normalise_candidate(c, full_spec)["theta"] for c in cands]
-    np.testing.assert_array_equal(th[0], [[0.0, 0.0], [0.0, 0.0]])
-    np.testing.assert_array_equal(th[1], [[2.0, 0.3], [0.0, 0.0]])
-    np.testing.assert_array_equal(th[2], [[1.0, 0.0], [0.0, 0.5]])
+    vec = cv.to_vector  # name -> value, the other parameters (b, v_c) at their null
+    np.testing.assert_array_equal(th[0], [cv.null(), cv.null()])
+    np.testing.assert_array_equal(th[1], [vec({"F_c": 2.0, "b": 0.3}), cv.null()])
+    np.testing.assert_array_equal(th[2], [vec({"F_c": 1.0}), vec({"b": 0.5})])
     np.testing.assert_array_equal(normalise_candidate(cands[0], full_spec)["strength"], np.full(10, 0.9))
     with pytest.raises(ValueError, match="the spec has no such effect"):
         normalise_candidate({"coulomb_viscous@left_hip_pitch": {"F_c": 1.0}}, full_spec)
@@ -234,7 +236,7 @@ def test_candidate_command_line_syntax():
 
 def test_friction_in_the_chain_matches_formula(device, rng):
     """The joint friction the replay's worlds simulate: the coulomb_viscous effect in the simulator's chain
-    (Warp), one (F_c, b) per world and joint, against the nominal chain (NumPy backend) minus the formula."""
+    (Warp), one (F_c, b, v_c) per world and joint, against the nominal chain (NumPy backend) minus the formula."""
     from legged_tendon.actuator.warp_chain import WarpChain
 
     n, d = 64, 10
@@ -244,14 +246,15 @@ def test_friction_in_the_chain_matches_formula(device, rng):
     spec = nominal.with_effects([EffectInstance(eff, j, eff.null()) for j in range(d)])
     q, qd = rng.normal(0, 0.3, (n, d)), rng.normal(0, 0.2, (n, d))
     tau = rng.normal(0, 20, (n, d))
-    fc, b = rng.uniform(0, 3, (n, d)), rng.uniform(0, 1, (n, d))
+    fc, b, vc = rng.uniform(0, 3, (n, d)), rng.uniform(0, 1, (n, d)), rng.uniform(0.02, 0.1, (n, d))
     chain = WarpChain(spec, n, device)
-    chain.set_env_params(theta=np.stack([fc, b], axis=-1))
+    assert eff.param_names() == ("F_c", "b", "v_c")  # the order of theta's last axis
+    chain.set_env_params(theta=np.stack([fc, b, vc], axis=-1))
     arr = lambda x: wp.array(x.astype(np.float32), dtype=float, device=device)
     out = wp.zeros((n, d), dtype=float, device=device)
     chain.step(arr(q), arr(qd), arr(tau), out)
     ref = chain_step(nominal, q, qd, tau, np.zeros((n, d)))
-    expected = ref["tau_j"] - fc * np.tanh(qd / 0.05) - b * qd  # written out: Coulomb (tanh sign, 0.05 rad/s) + viscous
+    expected = ref["tau_j"] - fc * np.tanh(qd / vc) - b * qd  # written out: Coulomb (tanh sign, width v_c) + viscous
     np.testing.assert_allclose(out.numpy(), expected, rtol=1e-4, atol=1e-3)
     np.testing.assert_allclose(chain.buffers["tau_j"].numpy(), expected, rtol=1e-4, atol=1e-3)
     # the friction changes the joint torque, not the motor torque

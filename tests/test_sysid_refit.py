@@ -76,10 +76,11 @@ def test_robust_loss_resists_outliers(params, robot):
 
 def test_bound_and_identifiability_warnings(null_model):
     c = get_effect("coulomb_viscous")
-    fit = refit(null_model, [EffectInstance(c, 0, [0.5, 0.1])], eiv=0)
+    fit = refit(null_model, [EffectInstance(c, 0, {"F_c": 0.5, "b": 0.1})], eiv=0)
     assert any("at its lower physical bound" in w for w in fit.warnings), fit.warnings
     st = get_effect("stribeck")
-    both = refit(null_model, [EffectInstance(c, 3, [1.0, 0.2]), EffectInstance(st, 3, [1.0, 0.5, 0.2, 0.2])], eiv=0)
+    both = refit(null_model, [EffectInstance(c, 3, {"F_c": 1.0, "b": 0.2}),
+                              EffectInstance(st, 3, {"F_c": 1.0, "dF": 0.5, "v_s": 0.2, "b": 0.2})], eiv=0)
     text = " ".join(both.warnings)
     assert "unidentifiable direction" in text or "strongly correlated" in text, both.warnings
 
@@ -94,8 +95,8 @@ def test_nonsmooth_effect_uses_the_derivative_free_fallback(params, robot):
 def test_input_error_bound_widens_velocity_dependent_effects(params, robot):
     _, model = _model(params, robot, [HiddenEffect("coulomb_viscous", "left_hip_pitch", {"F_c": 2.0, "b": 0.5})])
     eff = get_effect("coulomb_viscous")
-    plain = refit(model, [EffectInstance(eff, 0, [1.0, 0.1])], eiv=0)
-    wide = refit(model, [EffectInstance(eff, 0, [1.0, 0.1])], eiv=2)
+    plain = refit(model, [EffectInstance(eff, 0, {"F_c": 1.0, "b": 0.1})], eiv=0)
+    wide = refit(model, [EffectInstance(eff, 0, {"F_c": 1.0, "b": 0.1})], eiv=2)
     for name in ("F_c", "b"):
         p, w = plain.estimate("coulomb_viscous@left_hip_pitch", name), wide.estimate("coulomb_viscous@left_hip_pitch", name)
         assert w.value == pytest.approx(p.value)

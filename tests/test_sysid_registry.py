@@ -115,7 +115,9 @@ def test_param_validation(args, msg):
 
 def test_parameter_vectors_are_checked():
     eff = get_effect("coulomb_viscous")
-    assert eff.to_vector({"F_c": 2.0}).tolist() == [2.0, 0.0]
+    # missing names take their null
+    assert eff.to_dict(eff.to_vector({"F_c": 2.0})) == {**eff.to_dict(eff.null()), "F_c": 2.0}
+    assert eff.to_dict(eff.to_vector({"F_c": 2.0}))["b"] == 0.0
     with pytest.raises(EffectError, match="unknown parameter"):
         eff.to_vector({"Fc": 1.0})
     with pytest.raises(EffectError, match=re.escape("effect 'coulomb_viscous': F_c = -1.0 N*m outside its physical "
@@ -125,7 +127,8 @@ def test_parameter_vectors_are_checked():
     with pytest.raises(EffectError, match=re.escape("effect 'current_saturation': rho = 0.19999999999999996 outside "
                                                      "its physical bounds [0.2, 1.0]")):
         get_effect("current_saturation").to_vector({"rho": 1.0 - 0.8})
-    with pytest.raises(EffectError, match="expected 2 parameters"):
-        eff.to_vector(np.zeros(3))
+    p = len(eff.params)
+    with pytest.raises(EffectError, match=f"expected {p} parameters, got {p + 1}"):
+        eff.to_vector(np.zeros(p + 1))
     with pytest.raises(EffectError, match="finite"):
-        eff.to_vector(np.array([np.nan, 0.0]))
+        eff.to_vector(np.r_[np.nan, eff.null()[1:]])

@@ -59,9 +59,18 @@ def played(run_dir, tmp_path_factory):
     export = tmp_path_factory.mktemp("export")
     args = cli_args(["--task", "biped_jump", "--device", "cpu", "--num_envs", str(PLAY_ENVS),
                      "--load_run", str(run_dir), "--export_dir", str(export), "--seconds", str(PLAY_SECONDS),
-                     "--nominal"], with_play=True)
-    metrics = play(args)
+                     "--nominal", "--video"], with_play=True)
+    import contextlib
+    import io
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        metrics = play(args)
+    PLAY_STDOUT.append(out.getvalue())
     return export, metrics
+
+
+PLAY_STDOUT: list[str] = []  # what the played fixture's play() printed
 
 
 # ---------------------------------------------------------------------------------------- train
@@ -107,6 +116,58 @@ def test_tensorboard_has_scalars(run_dir):
     assert len(acc.Scalars(reward_tags[0])) == ITERATIONS
 
 
+def test_tensorboard_has_the_env_counters(run_dir):
+    """rsl-rl-lib logs one of the env's log dicts (extras["episode"], else extras["log"]); the Runner hands it
+    both, so the bad-state and non-finite-action counters of extras["log"] are in the event file."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(min(run_dir.rglob("events.out.tfevents.*")).parent))
+    acc.Reload()
+    for tag in ("/sim/bad_state_resets", "/actuator/nonfinite_action_steps", "/bound/over_share",
+                "/bound/torque_overshoot", "/jump/apex_gain"):
+        assert tag in acc.Tags()["scalars"], acc.Tags()["scalars"]
+        values = [e.value for e in acc.Scalars(tag)]
+        assert len(values) == ITERATIONS and all(v >= 0 for v in values), (tag, values)
+
+
+def test_nonfinite_actions_are_counted_per_env_and_reach_tensorboard(tmp_path, monkeypatch):
+    """A policy whose action for env 1 has a NaN entry every step: the env counts one env-step per step for
+    env 1 only (extras["nonfinite_action_steps_per_env"]), the total in extras["log"], and tensorboard shows the
+    total at the end of each iteration."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    import legged_tendon.rl.train as train_mod
+
+    made = {}
+
+    class NaNForEnv1(train_mod.Runner):
+        def __init__(self, env, *a, **k):
+            step = env.step
+
+            def step_with_nan(actions):
+                actions = actions.clone()
+                actions[1, 3] = float("nan")
+                return step(actions)
+
+            env.step = step_with_nan
+            super().__init__(env, *a, **k)
+            made["env"] = env
+
+    monkeypatch.setattr(train_mod, "Runner", NaNForEnv1)
+    steps, iters = 4, 2
+    run = train_mod.train_task("biped_jump", device="cpu", num_envs=NUM_ENVS, iterations=iters, log_root=tmp_path,
+                               train_overrides={"runner.num_steps_per_env": steps, "algorithm.num_learning_epochs": 1,
+                                                "algorithm.num_mini_batches": 1}, progress=lambda m: None)
+    env = made["env"]
+    per_env = env.extras["nonfinite_action_steps_per_env"]
+    assert per_env.shape == (NUM_ENVS,) and per_env.tolist() == [0, steps * iters, 0, 0]
+    assert float(env.extras["log"]["/actuator/nonfinite_action_steps"]) == steps * iters == int(per_env.sum())
+    acc = EventAccumulator(str(run))
+    acc.Reload()
+    logged = [(e.step, e.value) for e in acc.Scalars("/actuator/nonfinite_action_steps")]
+    assert logged == [(it, float(steps * (it + 1))) for it in range(iters)]
+
+
 def test_checkpoints_load(run_dir):
     for it in (0, ITERATIONS - 1):
         ck = torch.load(run_dir / f"model_{it}.pt", weights_only=False, map_location="cpu")
@@ -124,6 +185,21 @@ def test_play_exports(played):
         assert (export / name).is_file(), name
     assert not list(export.rglob("*.tmp"))
     assert (export / "rollout.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_play_video_or_one_line_why_not(played):
+    """--video: rollout.mp4 where MuJoCo gets an OpenGL context; in this process MuJoCo may have been imported
+    with MUJOCO_GL=disable (as CI sets it), then no file and the reason (tests/test_video.py renders one)."""
+    export, _ = played
+    mp4 = export / "rollout.mp4"
+    printed = PLAY_STDOUT[0]
+    if mp4.exists():
+        assert mp4.read_bytes()[4:8] == b"ftyp" and mp4.stat().st_size > 1000
+        assert f"[play] video {mp4}" in printed
+    else:
+        lines = [ln for ln in printed.splitlines() if ln.startswith("[play] no video:")]
+        assert len(lines) == 1 and "no OpenGL context for MuJoCo's offscreen renderer" in lines[0], printed[-2000:]
+    assert not list(export.glob("*.tmp.mp4"))
 
 
 def test_play_rollout_log(played, run_dir):

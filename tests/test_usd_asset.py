@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import math
 import shutil
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
+from legged_tendon import ROBOTS_DIR
 from legged_tendon.assets import generate
 from legged_tendon.assets.loader import check_joint_order, load_robot_builder, robot_asset_path
 from legged_tendon.assets.mjcf_writer import standing_height
@@ -24,7 +24,7 @@ from legged_tendon.assets.usd_writer import principal_axes, usd_string
 pxr = pytest.importorskip("pxr")
 from pxr import Usd, UsdGeom, UsdPhysics
 
-ROBOT_DIR = Path(__file__).resolve().parents[1] / "resources" / "robots" / "tendon_biped"
+ROBOT_DIR = ROBOTS_DIR / "tendon_biped"
 USDA = ROBOT_DIR / "tendon_biped.usda"
 LEFT_RANGES = {"hip_pitch": (-1.8, 0.6), "hip_roll": (-0.35, 0.45), "hip_yaw": (-0.5, 0.5),
                "knee_pitch": (0.0, 2.3), "ankle_pitch": (-0.9, 0.7)}  # robot.toml [joints], rad

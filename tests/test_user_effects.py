@@ -82,3 +82,29 @@ def test_export_writes_the_module_and_an_absolute_base(tmp_path, params):
     spec = ActuatorSpec.build(loaded)
     assert "torque_drift" in [i.name for i in spec.effects]
     assert len(spec.effects) == len(ActuatorSpec.build(plant).effects) + 1
+
+
+def test_workbench_effects_option_registers_a_file_first(tmp_path):
+    """``workbench.py --effects FILE``: an actuator file naming a user effect without ``effect_modules`` is read
+    once the file is given; without it (a fresh process) the error names the unknown effect; a missing file is
+    named. One subprocess: this test process may have registered torque_drift already."""
+    model = _file(tmp_path, "[]")
+    log = tmp_path / "short.npz"
+    code = f"""
+import contextlib, io
+from legged_tendon.sysid.cli import main
+assert main(["generate", "--duration", "2", "--rate", "200", "--out", {str(log)!r}]) == 0
+base = ["compare", "--log", {str(log)!r}, "--params", {str(model)!r}]
+err = io.StringIO()
+with contextlib.redirect_stderr(err):
+    rc_without = main(base)
+    rc_missing = main(base[:1] + ["--effects", "no_such_effects.py"] + base[1:])
+print("RESULT", rc_without, rc_missing, main(base[:1] + ["--effects", {str(DRIFT)!r}] + base[1:]))
+print("STDERR", " | ".join(err.getvalue().splitlines()))
+"""
+    env = {k: v for k, v in os.environ.items() if k != "LEGGED_TENDON_EFFECTS"}
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=False, timeout=600)
+    lines = {ln.split(" ", 1)[0]: ln.split(" ", 1)[1] for ln in r.stdout.splitlines() if ln.startswith(("RESULT", "STDERR"))}
+    assert lines.get("RESULT") == "2 2 0", r.stdout[-3000:] + r.stderr[-3000:]
+    assert "unknown effect 'torque_drift'" in lines["STDERR"]
+    assert "no_such_effects.py" in lines["STDERR"] and "no such file" in lines["STDERR"]

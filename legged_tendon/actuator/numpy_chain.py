@@ -9,7 +9,8 @@ recomputes the clip bound a controller applied from logged states with the same 
 
     u = tau_cmd                          commanded motor torque (N*m, motor side)
       -> [command effects]               delay, motor lag ...
-      -> clip(u, +-tau_m_bound)          the controller's bound (computed from the logged states)
+      -> clip(u, [lo, hi])               the controller's bound interval [tau_m_bound_lo, tau_m_bound]
+                                         (computed from the logged states, or logged)
       -> [motor effects]                 driver dead band, current / torque-speed saturation ...
       -> tau_m = s (1 - lambda) u        applied motor torque (s: motor strength) -> output "tau_m"
       -> tau_j = A tau_m                 torque map A = diag(k) J_m2j
@@ -65,7 +66,7 @@ class ChainInputs:
             the "stretch" convention, else 0).
         elastic: encoder convention: "none" / "residual" (encoders see no nominal stretch) or "stretch".
         tau_cmd: (T, D) commanded motor torque, N*m.
-        bound: (T, D) the controller's motor-torque clip bound, N*m.
+        bound: (T, D) the upper end of the controller's motor-torque clip interval, N*m.
         q, qd: (T, D) joint position (rad) and velocity (rad/s) the physics sees.
         w_m: (T, D) motor velocity A^T qd, rad/s.
         strength: (D,) motor strength factor (1 = nominal).
@@ -77,6 +78,8 @@ class ChainInputs:
             steps, where the previous *physics step* is much closer to sample t than to t-1).
         tau_enc: (T, D) the applied motor torque each encoder reading reflects, when the log has it (a
             simulator log's ``x_tau_m_enc``); it replaces ``encoder_torque``'s choice.
+        bound_lo: (T, D) the lower end of the clip interval, N*m (None: -bound, a symmetric bound). Note that
+            ``with_signals(bound=...)`` keeps it: give both ends when the bound is not symmetric.
     """
 
     dt: float
@@ -103,6 +106,12 @@ class ChainInputs:
     spec: ActuatorSpec | None = None
     encoder_torque: str = "previous"
     tau_enc: np.ndarray | None = None
+    bound_lo: np.ndarray | None = None
+
+    @property
+    def clip_lo(self) -> np.ndarray:
+        """The lower end of the clip interval, (T, D) N*m (-bound where ``bound_lo`` is None)."""
+        return -self.bound if self.bound_lo is None else self.bound_lo
 
     @property
     def T(self) -> int:
@@ -120,8 +129,11 @@ class ChainInputs:
     def build(cls, spec: ActuatorSpec | ActuatorParams, *, tau_cmd: np.ndarray, bound: np.ndarray, q: np.ndarray,
               qd: np.ndarray, dt: float, joint_names: Sequence[str] | None = None, elastic: str | None = None,
               strength: np.ndarray | None = None, tau_prev0: np.ndarray | None = None,
-              encoder_torque: str = "previous", tau_enc: np.ndarray | None = None) -> ChainInputs:
+              encoder_torque: str = "previous", tau_enc: np.ndarray | None = None,
+              bound_lo: np.ndarray | None = None) -> ChainInputs:
         """Inputs from an actuator spec (or a parameter file: the coupled tendon chain) and (T, D) signals.
+
+        ``bound`` is the upper end of the clip interval, ``bound_lo`` its lower end (None: -bound).
 
         ``elastic`` None = the spec's convention ("none" for a parameter file). ValueError on
         inconsistent shapes."""
@@ -145,6 +157,8 @@ class ChainInputs:
             raise ValueError(f"tau_cmd: expected (T >= 2, {spec.D}) samples, got shape {shape}")
         if tau_enc is not None:
             arrs["tau_enc"] = np.ascontiguousarray(tau_enc, dtype=np.float64)
+        if bound_lo is not None:
+            arrs["bound_lo"] = np.ascontiguousarray(bound_lo, dtype=np.float64)
         for n, a in arrs.items():
             if a.shape != shape:
                 raise ValueError(f"{n}: expected shape {shape} like tau_cmd, got {a.shape}")
@@ -163,7 +177,7 @@ class ChainInputs:
                    r_m=np.asarray(spec.r_m), tendon=np.asarray(spec.tendon), coupled=spec.coupled, K=spec.K,
                    compliance=comp, elastic=elastic, tau_cmd=arrs["tau_cmd"], bound=arrs["bound"], q=arrs["q"],
                    qd=arrs["qd"], w_m=w_m, strength=np.asarray(st), tau_prev0=prev0, spec=spec,
-                   encoder_torque=encoder_torque, tau_enc=arrs.get("tau_enc"))
+                   encoder_torque=encoder_torque, tau_enc=arrs.get("tau_enc"), bound_lo=arrs.get("bound_lo"))
 
     def with_signals(self, **changes: np.ndarray) -> ChainInputs:
         return replace(self, **changes)
@@ -237,7 +251,7 @@ _STEPS = ("command", "_clip", "motor", "_torque", "transmission", "joint", "_sen
 
 def _nominal(step: str, sig: Signals, inp: ChainInputs) -> None:
     if step == "_clip":
-        np.clip(sig.u, -inp.bound, inp.bound, out=sig.u)
+        np.clip(sig.u, inp.clip_lo, inp.bound, out=sig.u)
     elif step == "_torque":
         gain = 1.0 - inp.lam if inp.strength is None else inp.strength * (1.0 - inp.lam)
         sig.tau_m = sig.u * gain
@@ -331,7 +345,8 @@ def chain_step(spec: ActuatorSpec, q: np.ndarray, qd: np.ndarray, actions: np.nd
     Args:
         spec: the actuator spec.
         q, qd: (N, D) joint position (rad) and velocity (rad/s).
-        actions: (N, D) policy actions (P: target offsets / action_scale; T: torques / action_scale).
+        actions: (N, D) policy actions (P: target offsets / action_scale; T: torques / action_scale); a
+            non-finite entry counts as 0 (as in the Warp kernel).
         tau_prev: (N, D) applied motor torque of the previous step, N*m.
         K: tendon stiffness per env (N,) or scalar, N/m (default: the file's); lam: (N, D) attenuation (the
             direct model has no error model: ignored there, as the Warp chain does);
@@ -350,6 +365,7 @@ def chain_step(spec: ActuatorSpec, q: np.ndarray, qd: np.ndarray, actions: np.nd
     m_vel = spec.leg_apply(A.T, qd)
     rigid = spec.leg_apply(A.T, q)
     m_pos = m_meas if m_meas is not None else rigid + spec.compliance(Kv) * tau_prev
+    actions = np.where(np.isfinite(actions), actions, 0.0)  # as the Warp kernel: a non-finite action counts as 0
     q_target = spec.q_default + actions * spec.action_scale
     A_invT = spec.A_inv.T
     if spec.use.control_type == "P":
@@ -363,17 +379,19 @@ def chain_step(spec: ActuatorSpec, q: np.ndarray, qd: np.ndarray, actions: np.nd
     err = er.error_terms(m_pos, m_target, q, tau_prev, lamv, Kv, spec.r_m[:M], spec.stage, spec.upstream, A, L)
     sign = "signed" if spec.signed_delta else "abs"
     args = (spec.k, spec.p_limit, spec.peak, spec.w_max, epsv)
-    tau_j_safe = tb.joint_torque_bound(qd, err["dtau"], *args, spec.safe_mode, sign)
-    b_j_clip = tb.joint_torque_bound(qd, err["dtau"], *args, spec.clip_mode, sign)
-    tau_m_bound = tb.motor_torque_bound(b_j_clip, A, spec.peak_m[:M], spec.mapping, L)
-    pen = np.maximum(np.abs(tau_cmd) - spec.soft * tau_m_bound, 0.0).reshape(n, L, M).sum(-1)
+    safe_lo, safe = tb.joint_torque_bound(qd, err["dtau"], *args, spec.safe_mode, sign)
+    clip_lo, clip = tb.joint_torque_bound(qd, err["dtau"], *args, spec.clip_mode, sign)
+    m_lo, m_hi = tb.motor_torque_bound(clip, A, spec.peak_m[:M], spec.mapping, L, b_j_lo=clip_lo)
+    pen = tb.soft_limit_excess(tau_cmd, m_hi, spec.soft, m_lo).reshape(n, L, M).sum(-1)
     att = 1.0 - lamv if spec.apply_err else 1.0
-    u = tb.clip_torque(tau_cmd, tau_m_bound)
+    u = tb.clip_torque(tau_cmd, m_hi, m_lo)
     tau_m = u * sv * att
     tau_j = spec.leg_apply(A, tau_m)
-    return {"q_meas": np.array(q, dtype=np.float64), "qd_meas": np.array(qd, dtype=np.float64), "q_target": q_target, "tau_pd": tau_pd, "m_pos": m_pos, "m_vel": m_vel, "m_target": m_target,
+    return {"q_meas": np.array(q, dtype=np.float64), "qd_meas": np.array(qd, dtype=np.float64), "q_target": q_target,
+            "tau_pd": tau_pd, "m_pos": m_pos, "m_vel": m_vel, "m_target": m_target,
             "enc": m_pos - rigid, "e1": err["e1"], "e2": err["e2"], "dtau_e": err["dtau_e"], "dtau": err["dtau"],
-            "tau_cmd": tau_cmd, "u": u, "tau_j_safe": tau_j_safe, "b_j_clip": b_j_clip, "tau_m_bound": tau_m_bound,
+            "tau_cmd": tau_cmd, "u": u, "tau_j_safe": safe, "tau_j_safe_lo": safe_lo, "b_j_clip": clip,
+            "b_j_clip_lo": clip_lo, "tau_m_bound": m_hi, "tau_m_bound_lo": m_lo,
             "tau_m": tau_m, "tau_j": tau_j, "tau_j_meas": tau_j, "tau_m_enc": np.array(tau_prev, dtype=np.float64),
             "penalty": pen}
 
@@ -386,7 +404,8 @@ def controller_bound(spec: ActuatorSpec, q: np.ndarray, qd: np.ndarray, m_pos: n
     measured at that tick: joint velocity, motor and joint encoders (the tendon error), the last applied
     motor torque (the motor-error term). Same stage functions as ``chain_step``.
 
-    Returns ``{"tau_j_safe", "b_j_clip", "tau_m_bound", "dtau"}``.
+    Returns ``{"tau_j_safe", "tau_j_safe_lo", "b_j_clip", "b_j_clip_lo", "tau_m_bound", "tau_m_bound_lo", "dtau"}``
+    (bound intervals: upper ends and signed lower ends, N*m).
     """
     L, M = spec.num_legs, spec.M
     n = q.shape[0]
@@ -394,8 +413,9 @@ def controller_bound(spec: ActuatorSpec, q: np.ndarray, qd: np.ndarray, m_pos: n
     err = er.error_terms(m_pos, m_pos, q, tau_prev, lam, spec.K, spec.r_m[:M], spec.stage, spec.upstream, spec.A, L)
     sign = "signed" if spec.signed_delta else "abs"
     args = (spec.k, spec.p_limit, spec.peak, spec.w_max, spec.eps)
-    safe = tb.joint_torque_bound(qd, err["dtau"], *args, spec.safe_mode, sign)
+    safe_lo, safe = tb.joint_torque_bound(qd, err["dtau"], *args, spec.safe_mode, sign)
     mode = clip_mode or spec.clip_mode
-    b_j = safe if mode == spec.safe_mode else tb.joint_torque_bound(qd, err["dtau"], *args, mode, sign)
-    b_m = tb.motor_torque_bound(b_j, spec.A, spec.peak_m[:M], spec.mapping, L)
-    return {"tau_j_safe": safe, "b_j_clip": b_j, "tau_m_bound": b_m, "dtau": err["dtau"]}
+    b_lo, b_j = (safe_lo, safe) if mode == spec.safe_mode else tb.joint_torque_bound(qd, err["dtau"], *args, mode, sign)
+    m_lo, b_m = tb.motor_torque_bound(b_j, spec.A, spec.peak_m[:M], spec.mapping, L, b_j_lo=b_lo)
+    return {"tau_j_safe": safe, "tau_j_safe_lo": safe_lo, "b_j_clip": b_j, "b_j_clip_lo": b_lo, "tau_m_bound": b_m,
+            "tau_m_bound_lo": m_lo, "dtau": err["dtau"]}

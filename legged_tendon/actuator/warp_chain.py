@@ -5,7 +5,8 @@
             -> motor command (T: motor torques; P: motor-space PD towards theta_t = A^T q_t, i.e.
                tau_m = A^-1 [kp (q_t - q_hat) - kd qd_hat] with q_hat = A^-T theta_m)
             -> [command effects] -> error model (e1, e2, dtau from the encoders and the previous torque)
-            -> dynamic joint bound tau_j,safe (metrics) and clip bound (task's mode) -> motor-space bound
+            -> dynamic joint bound [tau_j,safe_lo, tau_j,safe] (metrics) and clip bound (task's mode) ->
+               motor-space interval [tau_m,bound_lo, tau_m,bound]
             -> soft-limit penalty (on the unclipped command) -> clip -> [motor effects]
             -> applied motor torque tau_m = s (1 - lambda) u -> tau_j = A tau_m -> [transmission, joint
                effects] -> joint_f; joint-torque sensor tau_j_meas = tau_j + [sensor effects]
@@ -30,12 +31,15 @@ from legged_tendon.actuator.modes import BOUND_MODE_IDS, CONTROL_TYPE_IDS, ELAST
 from legged_tendon.actuator.spec import ActuatorSpec
 from legged_tendon.kernels._arrays import as_warp
 from legged_tendon.kernels.error_model import error_stage
-from legged_tendon.kernels.funcs import joint_bound, leg_row, motor_bound
+from legged_tendon.kernels.funcs import clip_command, joint_bound, leg_row, motor_bound, soft_excess
 from legged_tendon.kernels.transmission import Transmission
 
 # per-sample buffers (N, D) the chain fills; names are the log channels' stems
+# (bounds are intervals: tau_j_safe, b_j_clip, tau_m_bound the upper ends, *_lo the signed lower ends; = -upper in
+# the symmetric bound modes)
 BUFFERS = ("q_meas", "qd_meas", "q_target", "tau_pd", "m_pos", "m_vel", "m_target", "enc", "e1", "e2", "dtau_e", "dtau", "tau_cmd",
-           "u", "tau_j_safe", "b_j_clip", "tau_m_bound", "tau_m", "tau_j", "tau_j_meas", "tau_m_enc")
+           "u", "tau_j_safe", "tau_j_safe_lo", "b_j_clip", "b_j_clip_lo", "tau_m_bound", "tau_m_bound_lo", "tau_m",
+           "tau_j", "tau_j_meas", "tau_m_enc")
 
 
 @wp.func
@@ -122,7 +126,7 @@ def chain_kernel(layout: dict[str, tuple[tuple[Any, int, int], ...]]):
     def actuator_chain_kernel(
         ctx: ChainCtx, actions: wp.array2d(dtype=float), m_meas: wp.array2d(dtype=float), use_meas: int,
         a_inv: wp.array3d(dtype=float), a_T: wp.array3d(dtype=float), a_invT: wp.array3d(dtype=float),
-        abs_a_inv: wp.array3d(dtype=float), row_abs_sum: wp.array2d(dtype=float),
+        row_abs_sum: wp.array2d(dtype=float),
         control_type: int, action_scale: wp.array(dtype=float), q_default: wp.array(dtype=float),
         kp: wp.array(dtype=float), kd: wp.array(dtype=float), K: wp.array(dtype=float), lam: wp.array2d(dtype=float),
         stage: wp.array(dtype=int), upstream: wp.array(dtype=int), elastic: int,
@@ -133,8 +137,9 @@ def chain_kernel(layout: dict[str, tuple[tuple[Any, int, int], ...]]):
         m_pos: wp.array2d(dtype=float),
         m_target: wp.array2d(dtype=float), e1: wp.array2d(dtype=float), e2: wp.array2d(dtype=float),
         dtau_e: wp.array2d(dtype=float), dtau: wp.array2d(dtype=float), tau_cmd: wp.array2d(dtype=float),
-        tau_j_safe: wp.array2d(dtype=float), b_j_clip: wp.array2d(dtype=float), tau_m_bound: wp.array2d(dtype=float),
-        joint_f: wp.array2d(dtype=float), penalty: wp.array2d(dtype=float), tau_m_enc: wp.array2d(dtype=float),
+        tau_j_safe: wp.array2d(dtype=float), tau_j_safe_lo: wp.array2d(dtype=float), b_j_clip: wp.array2d(dtype=float),
+        b_j_clip_lo: wp.array2d(dtype=float), tau_m_bound: wp.array2d(dtype=float),
+        tau_m_bound_lo: wp.array2d(dtype=float), joint_f: wp.array2d(dtype=float), penalty: wp.array2d(dtype=float), tau_m_enc: wp.array2d(dtype=float),
     ):
         env, leg = wp.tid()
         M = ctx.M
@@ -193,22 +198,28 @@ def chain_kernel(layout: dict[str, tuple[tuple[Any, int, int], ...]]):
         # 3. error model (motor error from the previously applied torque: no algebraic loop)
         error_stage(env, leg, M, a_invT, m_pos, m_target, ctx.q_meas, ctx.tau_prev, lam, K[env], ctx.r_m, stage,
                     upstream, e1, e2, dtau_e, dtau)
-        # 4. joint-space bounds
+        # 4. joint-space bounds: intervals [lo, hi] (a non-finite qd or dtau gives [0, 0])
         for i in range(M):
             c = base + i
             v = ctx.qd[env, c]
-            tau_j_safe[env, c] = joint_bound(v, dtau[env, c], k[c], p_limit[c], peak[c], w_max[c], eps[env],
-                                             safe_mode, signed_delta)
-            b_j_clip[env, c] = joint_bound(v, dtau[env, c], k[c], p_limit[c], peak[c], w_max[c], eps[env],
-                                           clip_mode, signed_delta)
-        # 5. motor-space bound, penalty (unclipped command), clip, motor effects
+            lo_s, hi_s = joint_bound(v, dtau[env, c], k[c], p_limit[c], peak[c], w_max[c], eps[env], safe_mode,
+                                     signed_delta)
+            tau_j_safe[env, c] = hi_s
+            tau_j_safe_lo[env, c] = lo_s
+            lo_c, hi_c = joint_bound(v, dtau[env, c], k[c], p_limit[c], peak[c], w_max[c], eps[env], clip_mode,
+                                     signed_delta)
+            b_j_clip[env, c] = hi_c
+            b_j_clip_lo[env, c] = lo_c
+        # 5. motor-space interval, penalty (unclipped command), clip (a non-finite command clips as 0), motor effects
         pen = float(0.0)
         for j in range(M):
             c = base + j
-            b = motor_bound(b_j_clip, env, leg, j, M, abs_a_inv, ctx.A, row_abs_sum, ctx.peak_m[c], mapping)
-            tau_m_bound[env, c] = b
-            pen += wp.max(wp.abs(tau_cmd[env, c]) - soft * b, 0.0)
-            ctx.u[env, c] = wp.clamp(ctx.u[env, c], -b, b)
+            lo_m, hi_m = motor_bound(b_j_clip_lo, b_j_clip, 0, env, leg, j, M, a_inv, ctx.A, row_abs_sum,
+                                     ctx.peak_m[c], mapping)
+            tau_m_bound[env, c] = hi_m
+            tau_m_bound_lo[env, c] = lo_m
+            pen += soft_excess(tau_cmd[env, c], lo_m, hi_m, soft)
+            ctx.u[env, c] = clip_command(ctx.u[env, c], lo_m, hi_m)
         penalty[env, leg] = pen
         for e in range(wp.static(n_mot)):
             if wp.static(c_mot[e]) // M == leg:
@@ -390,13 +401,14 @@ class WarpChain:
         wp.launch(
             self._kernel, dim=(n, self.num_legs),
             inputs=[self._context(qa, qda), aa, mm, int(m_meas is not None), tr.A_inv, tr.A_T, tr.A_invT,
-                    tr.abs_A_inv, tr.row_abs_sum, CONTROL_TYPE_IDS[spec.use.control_type], self.action_scale,
+                    tr.row_abs_sum, CONTROL_TYPE_IDS[spec.use.control_type], self.action_scale,
                     self.q_default, self.kp, self.kd, self.K, self.lam, self.stage, self.upstream,
                     ELASTIC_IDS[spec.use.elastic], self.k, self.p_limit, self.peak, self.w_max, self.eps,
                     BOUND_MODE_IDS[spec.safe_mode], BOUND_MODE_IDS[spec.clip_mode], int(spec.signed_delta),
                     MAPPING_IDS[spec.mapping], float(spec.soft), self.strength, int(spec.apply_err)],
             outputs=[b["qd_meas"], b["q_target"], b["tau_pd"], b["m_pos"], b["m_target"], b["e1"], b["e2"], b["dtau_e"], b["dtau"],
-                     b["tau_cmd"], b["tau_j_safe"], b["b_j_clip"], b["tau_m_bound"], fa, self.penalty, b["tau_m_enc"]],
+                     b["tau_cmd"], b["tau_j_safe"], b["tau_j_safe_lo"], b["b_j_clip"], b["b_j_clip_lo"], b["tau_m_bound"],
+                     b["tau_m_bound_lo"], fa, self.penalty, b["tau_m_enc"]],
             device=dev,
         )
 

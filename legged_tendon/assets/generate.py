@@ -9,13 +9,13 @@ generate.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
 from legged_tendon.assets.mjcf_writer import mjcf_string
 from legged_tendon.assets.robot_params import RobotParams, load_robot_params, robot_dir
 from legged_tendon.assets.usd_writer import usd_string
+from legged_tendon.utils.parser import OneLineParser
 
 
 def generated_files(params: RobotParams, folder: Path) -> dict[Path, str]:
@@ -24,7 +24,7 @@ def generated_files(params: RobotParams, folder: Path) -> dict[Path, str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = OneLineParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robot", default="tendon_biped", help="robot folder under resources/robots")
     ap.add_argument("--check", action="store_true", help="only check the committed MJCF and USD are up to date")
     args = ap.parse_args(argv)

@@ -2,6 +2,12 @@
 
 All per-leg maps run one thread per (env, leg); arrays are (N, L*M) and matrices (L, M, M).
 Mode codes match ``torque_bound_ref``: BOUND_* and MAP_*.
+
+Bounds are intervals [lo, hi] (N*m). The symmetric modes (paper, power_conserving, static) give
+lo = -hi; the four-quadrant DC-motor line gives an interval that need not contain 0. Non-finite
+inputs are neutralised here (see ``docs/model.md`` §6): a joint bound with an unknown speed, torque
+error or regulariser is [0, 0]; a non-finite end of a box is taken as 0; an inverted interval
+(lo > hi) collapses to its midpoint; a non-finite command clips as 0 and costs the interval's width.
 """
 
 from __future__ import annotations
@@ -27,36 +33,119 @@ def leg_row(mat: wp.array3d(dtype=float), leg: int, i: int, x: wp.array2d(dtype=
 
 @wp.func
 def joint_bound(qd: float, dtau: float, k: float, p_limit: float, peak: float, w_max: float,
-                eps: float, mode: int, signed_delta: int) -> float:
-    """Safe joint torque magnitude (N*m) at joint velocity qd (rad/s) and torque error dtau (N*m)."""
-    aqd = wp.abs(qd)
+                eps: float, mode: int, signed_delta: int):
+    """Safe joint torque interval (lo, hi), N*m, at signed joint velocity qd (rad/s) and torque error
+    dtau (N*m).
+
+    Capacity: symmetric +-cap (paper, power_conserving, static) or the four-quadrant DC-motor line
+    hi = k tau_pk min(1, 1 - k qd / w_max), lo = -k tau_pk min(1, 1 + k qd / w_max); then the error
+    margin k d comes off both ends (d = |dtau|, or dtau when signed_delta; none for static), an empty
+    interval collapses to its midpoint, and both ends are capped at +-k tau_pk. A non-finite qd, dtau
+    or eps, or eps <= 0, gives (0, 0).
+    """
+    if not (wp.isfinite(qd) and wp.isfinite(dtau) and wp.isfinite(eps)) or eps <= 0.0:
+        return 0.0, 0.0
     cap = k * peak
+    hi = cap
+    lo = -cap
     if mode == BOUND_PAPER:
-        cap = wp.min(p_limit * k * k / (aqd + eps), cap)
+        hi = wp.min(p_limit * k * k / (wp.abs(qd) + eps), cap)
+        lo = -hi
     elif mode == BOUND_POWER_CONSERVING:
-        cap = wp.min(p_limit / (aqd + eps), cap)
+        hi = wp.min(p_limit / (wp.abs(qd) + eps), cap)
+        lo = -hi
     elif mode == BOUND_DC_MOTOR:
-        cap = cap * wp.max(1.0 - k * aqd / w_max, 0.0)
+        r = k * qd / w_max
+        hi = cap * wp.min(1.0, 1.0 - r)
+        lo = -cap * wp.min(1.0, 1.0 + r)
     d = wp.abs(dtau)
     if signed_delta != 0:
         d = dtau
     if mode == BOUND_STATIC:
         d = 0.0
-    return wp.max(cap - k * d, 0.0)
+    hi = hi - k * d
+    lo = lo + k * d
+    if lo > hi:
+        mid = 0.5 * (lo + hi)
+        lo = mid
+        hi = mid
+    return wp.clamp(lo, -cap, cap), wp.clamp(hi, -cap, cap)
 
 
 @wp.func
-def motor_bound(b_j: wp.array2d(dtype=float), env: int, leg: int, j: int, M: int,
-                abs_a_inv: wp.array3d(dtype=float), a: wp.array3d(dtype=float),
-                row_abs_sum: wp.array2d(dtype=float), peak_m: float, mapping: int) -> float:
-    """Motor-space torque bound of motor j from the joint bound box b_j (N*m)."""
-    out = float(0.0)
+def finite_or_zero(x: float) -> float:
+    """x, or 0 if x is NaN or infinite."""
+    if wp.isfinite(x):
+        return x
+    return 0.0
+
+
+@wp.func
+def ordered(lo: float, hi: float):
+    """(lo, hi) with non-finite ends taken as 0 and an inverted interval collapsed to its midpoint."""
+    a = finite_or_zero(lo)
+    b = finite_or_zero(hi)
+    if a > b:
+        mid = 0.5 * (a + b)
+        a = mid
+        b = mid
+    return a, b
+
+
+@wp.func
+def lower_end(lo: wp.array2d(dtype=float), hi: wp.array2d(dtype=float), env: int, c: int, symmetric: int) -> float:
+    """The lower end of an interval stored as (lo, hi) arrays, or -hi for a symmetric one (lo not read)."""
+    if symmetric != 0:
+        return -hi[env, c]
+    return lo[env, c]
+
+
+@wp.func
+def motor_bound(lo_j: wp.array2d(dtype=float), hi_j: wp.array2d(dtype=float), symmetric: int, env: int, leg: int,
+                j: int, M: int, a_inv: wp.array3d(dtype=float), a: wp.array3d(dtype=float),
+                row_abs_sum: wp.array2d(dtype=float), peak_m: float, mapping: int):
+    """Motor-space interval (lo, hi) of motor j from the joint box [lo_j, hi_j] (N*m; symmetric != 0: the box
+    [-hi_j, hi_j], lo_j not read), capped at +-peak_m.
+
+    abs: the bounding box of the pre-image A^-1(box): hi = sum_i max(Ainv_ji hi_i, Ainv_ji lo_i),
+    lo = sum_i min(...). inscribed: centre A^-1 c (c the joint box's centre), half-width
+    min over joints i driven by motor j of h_i / sum_j' |A_ij'| (h the joint box's half-width).
+    """
+    lo = float(0.0)
+    hi = float(0.0)
     if mapping == MAP_ABS:
         for i in range(M):
-            out += abs_a_inv[leg, j, i] * b_j[env, leg * M + i]
+            l, h = ordered(lower_end(lo_j, hi_j, env, leg * M + i, symmetric), hi_j[env, leg * M + i])
+            w = a_inv[leg, j, i]
+            x = w * h
+            y = w * l
+            hi += wp.max(x, y)
+            lo += wp.min(x, y)
     else:
-        out = float(1.0e30)
+        c = float(0.0)
+        half = float(1.0e30)
         for i in range(M):
+            l, h = ordered(lower_end(lo_j, hi_j, env, leg * M + i, symmetric), hi_j[env, leg * M + i])
+            c += a_inv[leg, j, i] * (0.5 * (h + l))
             if a[leg, i, j] != 0.0:
-                out = wp.min(out, b_j[env, leg * M + i] / row_abs_sum[leg, i])
-    return wp.min(out, peak_m)
+                half = wp.min(half, (0.5 * (h - l)) / row_abs_sum[leg, i])
+        lo = c - half
+        hi = c + half
+    return wp.clamp(lo, -peak_m, peak_m), wp.clamp(hi, -peak_m, peak_m)
+
+
+@wp.func
+def clip_command(t: float, lo: float, hi: float) -> float:
+    """t clipped into [lo, hi]; a non-finite t clips as 0 (into [lo, hi])."""
+    return wp.clamp(finite_or_zero(t), lo, hi)
+
+
+@wp.func
+def soft_excess(t: float, lo: float, hi: float, soft: float) -> float:
+    """Distance of the unclipped command t outside the soft interval centre +- soft * half-width (N*m);
+    = max(|t| - soft b, 0) for [lo, hi] = [-b, b]. A non-finite t costs the interval's width hi - lo."""
+    if not wp.isfinite(t):
+        return hi - lo
+    c = 0.5 * (lo + hi)
+    h = 0.5 * (hi - lo)
+    return wp.max(wp.abs(t - c) - soft * h, 0.0)

@@ -12,6 +12,7 @@ Example (``t``: (T,) s, ``q``: (T, 10) rad)::
 """
 
 from legged_tendon.measurements.io import read_log, write_log
+from legged_tendon.measurements.io_csv import LogWarning
 from legged_tendon.measurements.log import Log
 from legged_tendon.measurements.schema import (
     BIPED_JOINT_NAMES,
@@ -19,9 +20,9 @@ from legged_tendon.measurements.schema import (
     CTRL_Q,
     CTRL_QD,
     DEFAULT_CONVENTIONS,
+    REPLAY_INVALID,
     SCHEMA_VERSION,
     ChannelSpec,
-    REPLAY_INVALID,
     LogError,
     complete_meta,
     make_meta,
@@ -38,6 +39,7 @@ __all__ = [
     "ChannelSpec",
     "Log",
     "LogError",
+    "LogWarning",
     "REPLAY_INVALID",
     "complete_meta",
     "make_meta",

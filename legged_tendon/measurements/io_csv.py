@@ -1,11 +1,14 @@
 """CSV layout: a header row of column names (see :mod:`columns`), one row per sample, values written
 with Python's shortest round-trip float repr (so a round trip is exact), ``\\n`` line ends (after every
-row, the last one included: a last row without one is refused as possibly cut short), UTF-8.
+row, the last one included), UTF-8. Reading: a last row without its line end may be a file cut inside its
+last value (``37.31`` cut to ``3`` still parses), so it is left out with a :class:`LogWarning` naming the
+line (the file itself is never changed); a file whose only data row has no line end is refused.
 The metadata lives in the JSON sidecar ``<file>.meta.json`` next to the CSV.
 """
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +18,10 @@ from legged_tendon.measurements.columns import flatten, unflatten
 from legged_tendon.measurements.log import Log
 from legged_tendon.measurements.schema import LogError, dumps_meta, loads_meta
 from legged_tendon.measurements.validate import require_joint_names
+
+
+class LogWarning(UserWarning):
+    """A log was read, but part of it was left out (the message names the file, the line and why)."""
 
 
 def write_csv(log: Log, tmp_csv: Path, tmp_meta: Path, meta: dict, src: str) -> None:
@@ -41,6 +48,39 @@ def read_meta_sidecar(path: Path) -> dict:
     return loads_meta(text, str(side))
 
 
+def _warn_cut(path: Path, lineno: int, last_value: str, rows_read: int) -> None:
+    """A last row without its line end is left out with a LogWarning (LogError if it is the only data row)."""
+    what = (f"{path}: truncated file? last row (line {lineno}) has no line end, so its last value "
+            f"{last_value.strip()!r} may be cut short")
+    if not rows_read:
+        raise LogError(f"{what} (every row must end with a newline; add one if the file is complete)")
+    warnings.warn(f"{what}: left out ({rows_read} rows read; add a newline if the file is complete)", LogWarning,
+                  stacklevel=5)
+
+
+def _parse_fast(body: list[str], ncol: int) -> np.ndarray | None:
+    """The rows parsed by ``pyarrow.csv`` (several times faster than splitting in Python), or None if it refuses
+    them (then ``_parse_rows`` finds and names the problem). Empty cells and blank lines are refused here too."""
+    try:
+        import pyarrow as pa
+        import pyarrow.csv as pacsv
+    except ImportError:  # pragma: no cover - pyarrow is a dependency
+        return None
+    names = [f"c{j}" for j in range(ncol)]
+    try:
+        table = pacsv.read_csv(
+            pa.py_buffer("\n".join(body).encode("utf-8") + b"\n"),
+            read_options=pacsv.ReadOptions(column_names=names),
+            parse_options=pacsv.ParseOptions(ignore_empty_lines=False, newlines_in_values=False),
+            convert_options=pacsv.ConvertOptions(column_types={n: pa.float64() for n in names}, null_values=[],
+                                                 strings_can_be_null=False, quoted_strings_can_be_null=False))
+    except (pa.ArrowInvalid, pa.ArrowTypeError):
+        return None
+    if table.num_rows != len(body):
+        return None
+    return np.column_stack([table.column(j).to_numpy() for j in range(ncol)]) if ncol else np.zeros((len(body), 0))
+
+
 def _parse_rows(lines: list[str], ncol: int, path: Path, ends_with_newline: bool = True) -> np.ndarray:
     """Rows of numbers; LogError naming the line for short/long rows or non-numbers, and for a last row
     without its line end (a file cut inside its last value: ``37.31`` cut to ``3`` would parse)."""
@@ -58,9 +98,8 @@ def _parse_rows(lines: list[str], ncol: int, path: Path, ends_with_newline: bool
         if k == last - 1 and not cells[-1].strip():
             raise LogError(f"{path}: truncated file: last row (line {k + 2}) ends in an empty value")
         if k == last - 1 and not ends_with_newline:
-            raise LogError(f"{path}: truncated file? last row (line {k + 2}) has no line end, so its last value "
-                           f"{cells[-1].strip()!r} may be cut short (every row must end with a newline; add one "
-                           "if the file is complete)")
+            _warn_cut(path, k + 2, cells[-1], len(rows))
+            break
         rows.append(cells)
     if not rows:
         return np.zeros((0, ncol))
@@ -92,6 +131,15 @@ def read_csv(path: Path) -> Log:
     if not lines:
         raise LogError(f"{path}: no header row (empty file; truncated?)")
     header = [c.strip() for c in lines[0].split(",")]
-    data = _parse_rows(lines[1:], len(header), path, ends_with_newline)
+    body = lines[1:] if ends_with_newline else lines[1:-1]  # a last row without its line end: see _parse_rows
+    data = _parse_fast(body, len(header)) if len(body) > 1 else None
+    if data is None:  # the exact checks (and their messages), also for a last row without its line end
+        data = _parse_rows(lines[1:], len(header), path, ends_with_newline)
+    elif not ends_with_newline:
+        last = lines[-1].split(",")
+        if len(last) != len(header) or not last[-1].strip():  # short or empty-ended: the exact messages
+            data = _parse_rows(lines[1:], len(header), path, ends_with_newline)
+        else:
+            _warn_cut(path, len(lines), last[-1], len(body))
     cols = [data[:, j] for j in range(len(header))]
     return build_log(unflatten(header, cols, joint_names, str(path)), meta, path)

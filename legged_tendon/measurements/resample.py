@@ -3,7 +3,7 @@
 Rules: the base is one stream's stamps; it is cropped to the span every other stream covers (no
 extrapolation); each other stream is then interpolated onto it, ``"linear"`` (per column) or
 ``"previous"`` (zero-order hold: the latest sample at or before the base time, for flags such as
-contact). Quaternions (x, y, z, w) are made sign-continuous, interpolated linearly and renormalised.
+contact). Quaternions (x, y, z, w) are made sign-continuous and interpolated spherically (scipy's Slerp).
 """
 
 from __future__ import annotations
@@ -56,8 +56,14 @@ def interpolate(t_src: np.ndarray, values: np.ndarray, t_dst: np.ndarray, mode: 
     if mode == "previous":
         idx = np.searchsorted(t_src, t_dst, side="right") - 1
         return values[np.clip(idx, 0, t_src.shape[0] - 1)].copy()
-    src = continuous_quat(values) if quaternion else values
-    out = np.stack([np.interp(t_dst, t_src, src[:, j]) for j in range(src.shape[1])], axis=1)
-    if quaternion:
-        out /= np.linalg.norm(out, axis=1, keepdims=True)
+    if not quaternion:
+        return np.stack([np.interp(t_dst, t_src, values[:, j]) for j in range(values.shape[1])], axis=1)
+    # unit quaternions (x, y, z, w): spherical linear interpolation (scipy's Slerp, constant angular rate
+    # between samples), signs kept continuous with the source (q and -q are the same rotation)
+    from scipy.spatial.transform import Rotation, Slerp
+
+    src = continuous_quat(values)
+    out = Slerp(t_src, Rotation.from_quat(src))(t_dst).as_quat()
+    near = src[np.clip(np.searchsorted(t_src, t_dst, side="right") - 1, 0, t_src.shape[0] - 1)]
+    out[np.einsum("ij,ij->i", out, near) < 0.0] *= -1.0
     return out

@@ -90,8 +90,14 @@ CHANNELS: dict[str, ChannelSpec] = {
     "tau_cmd": ChannelSpec("D", "N*m", "commanded motor torque before clipping, motor side"),
     "tau_m": ChannelSpec("D", "N*m", "applied motor torque (after clipping), motor side"),
     "tau_j": ChannelSpec("D", "N*m", "applied joint torque (joint side)"),
-    "tau_j_safe": ChannelSpec("D", "N*m", "dynamic safe joint-torque bound (joint side)"),
-    "tau_m_bound": ChannelSpec("D", "N*m", "motor-space clip bound of the motor torque"),
+    "tau_j_safe": ChannelSpec("D", "N*m", "dynamic safe joint-torque bound (joint side; the upper end of the safe "
+                              "interval)"),
+    "tau_j_safe_lo": ChannelSpec("D", "N*m", "lower end of the safe joint-torque interval (signed, joint side); "
+                                 "optional: a log without it has a symmetric bound, lower end -tau_j_safe"),
+    "tau_m_bound": ChannelSpec("D", "N*m", "motor-space clip bound of the motor torque (the upper end of the clip "
+                               "interval)"),
+    "tau_m_bound_lo": ChannelSpec("D", "N*m", "lower end of the motor-space clip interval (signed); optional: a log "
+                                  "without it has a symmetric bound, lower end -tau_m_bound"),
     "actions": ChannelSpec("D", "1", "policy output (before scaling)"),
     "base_pos": ChannelSpec(3, "m", "base position in the world frame", components=_XYZ),
     "base_quat": ChannelSpec(4, "1", "base orientation quaternion x, y, z, w (unit norm), world frame",

@@ -6,9 +6,10 @@ runs (seeds, tasks) are overlaid in the same panels: a colour per experiment fol
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
+
+from legged_tendon.utils.parser import OneLineParser
 
 DEFAULT_TAGS = ("Training/mean_reward", "Training/mean_episode_length", "Episode/rew_height_tracking",
                 "Episode/rew_jump_height", "Episode/rew_feet_swing", "Performance/steps_per_second")
@@ -97,7 +98,7 @@ def plot_curves(run_dirs: Path | list[Path], out: Path, tags: tuple[str, ...] = 
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = OneLineParser(description=__doc__.splitlines()[0])
     ap.add_argument("run_dirs", nargs="+", help="run folder(s) with tensorboard event files")
     ap.add_argument("--out", default=None, help="PNG path (default: <first run>/curves.png)")
     ap.add_argument("--title", default="")

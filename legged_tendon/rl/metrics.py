@@ -73,11 +73,17 @@ def jump_metrics(ro: Rollout, min_flight_s: float = 0.04, upright_window_s: floa
         per_env["jumps_per_s"].append(njumps / dur if dur > 0 else 0.0)
     valid = ~ro.done  # drop the reset samples
     tau_j = c.get("x_tau_j_applied", c["tau_j"])  # the applied torque (a sensor effect changes only the reading)
-    over = (np.abs(tau_j) > c["tau_j_safe"] + 1e-6)[valid]
+    # the bounds are intervals [lo, hi]; a recording without the lower ends has symmetric ones (lo = -hi)
+    safe_hi = c["tau_j_safe"]
+    safe_lo = c.get("tau_j_safe_lo", -safe_hi)
+    over_all = (tau_j > safe_hi + 1e-6) | (tau_j < safe_lo - 1e-6)
+    over = over_all[valid]
     power = np.abs(tau_j * c["qd"])
     qd = c["qd"]
     jitter = np.sqrt(np.mean((qd[2:] - 2 * qd[1:-1] + qd[:-2]) ** 2, axis=(0, 2)))
-    overshoot = np.maximum(np.abs(c["tau_cmd"]) - c["tau_m_bound"], 0.0)
+    m_hi = c["tau_m_bound"]
+    m_lo = c.get("tau_m_bound_lo", -m_hi)
+    overshoot = np.maximum(np.maximum(c["tau_cmd"] - m_hi, m_lo - c["tau_cmd"]), 0.0)  # distance outside [lo, hi]
     out: dict[str, float] = {}
     for k, v in per_env.items():
         out[k], out[f"{k}_std"] = float(np.mean(v)), float(np.std(v))
@@ -87,7 +93,7 @@ def jump_metrics(ro: Rollout, min_flight_s: float = 0.04, upright_window_s: floa
         "pitch_rms": np.sqrt(np.mean(pitch**2, axis=0)),
         "dof_vel_jitter": jitter,
         "torque_overshoot": overshoot.mean(axis=(0, 2)),
-        "over_bound_share": (np.abs(tau_j) > c["tau_j_safe"] + 1e-6).mean(axis=(0, 2)),
+        "over_bound_share": over_all.mean(axis=(0, 2)),
     }
     for k, v in env_metrics.items():
         out[k], out[f"{k}_std"] = float(np.mean(v)), float(np.std(v))
@@ -104,12 +110,12 @@ METRIC_LABELS = {
     "jumps_per_s": ("jumps per second", "1/s"),
     "foot_clearance": ("foot clearance (lower foot, max in flight)", "m"),
     "landing_success": ("landings upright for 0.5 s", "share"),
-    "over_bound_share": ("torque samples over the safe bound", "share"),
+    "over_bound_share": ("torque samples outside the safe bound", "share"),
     "peak_joint_power": ("peak instantaneous joint power", "W"),
     "roll_rms": ("roll RMS", "rad"),
     "pitch_rms": ("pitch RMS", "rad"),
     "dof_vel_jitter": ("joint-velocity jitter (2nd difference RMS)", "rad/s"),
-    "torque_overshoot": ("mean command above the motor bound", "N*m"),
+    "torque_overshoot": ("mean command outside the motor bound", "N*m"),
     "falls": ("falls (terminations)", "count"),
 }
 

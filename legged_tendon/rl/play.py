@@ -14,8 +14,14 @@ from legged_tendon.rl.figures import rollouts_figure
 from legged_tendon.rl.metrics import format_metrics, jump_metrics
 from legged_tendon.rl.rollout import record
 from legged_tendon.rl.runner import Runner
-from legged_tendon.rl.runs import (CheckpointError, clean_stray_tmp, find_checkpoint, find_run, load_checkpoint,
-                                  write_json_atomic)
+from legged_tendon.rl.runs import (
+    CheckpointError,
+    clean_stray_tmp,
+    find_checkpoint,
+    find_run,
+    load_checkpoint,
+    write_json_atomic,
+)
 
 
 def eval_overrides(num_envs: int, nominal: bool) -> dict:
@@ -35,7 +41,7 @@ def load_policy(task_name: str, run_dir: Path, ckpt: Path, env, device: str):
     runner = Runner(env, train_cfg, log_dir=None, device=device)
     try:
         runner.load(str(ckpt), map_location=device)
-    except Exception as exc:
+    except Exception as exc:  # noqa: BLE001 - torch/pickle errors of a cut file, load_state_dict mismatches
         load_checkpoint(ckpt)  # a cut or corrupt file: CheckpointError naming it
         raise CheckpointError(f"{ckpt}: does not fit this task's networks/config: "
                               f"{' '.join(str(exc).split())[:200]}") from None
@@ -87,6 +93,14 @@ def play(args: argparse.Namespace, log_root: Path | None = None) -> dict:
         p = write_usd_animation(env.worlds.model, ro.body_q.reshape(T, -1, 7), fps=1.0 / env.dt,
                                 path=out / "rollout.usda", num_worlds=1, overwrite=True)
         print(f"[play] USD animation {p}")
+    if getattr(args, "video", False):
+        from legged_tendon.rl.video import VideoError, write_rollout_video
+
+        try:
+            p = write_rollout_video(env.setup.mjcf_path, ro, list(env.joint_names), out / "rollout.mp4")
+            print(f"[play] video {p} ({ro.num_steps} frames at {1.0 / env.dt:.0f} fps, env 0)")
+        except VideoError as exc:
+            print(f"[play] no video: {exc}")
     fig = rollouts_figure([(ro, args.task)], out / "rollout.png", f"{args.task}: {run_dir.name} / {ckpt.name}, env 0",
                           seconds=None)
     print(f"[play] plot {fig}")
@@ -102,3 +116,5 @@ def add_play_args(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--log_envs", type=int, default=1, help="write rollout logs for the first K envs")
     ap.add_argument("--log_format", default="npz", choices=["npz", "csv", "h5", "parquet"])
     ap.add_argument("--no_usd", action="store_true", help="skip the USD animation")
+    ap.add_argument("--video", action="store_true",
+                    help="also write rollout.mp4 (env 0; MuJoCo offscreen rendering, needs EGL or OSMesa: MUJOCO_GL)")

@@ -31,7 +31,9 @@ _CHANNELS: dict[str, Callable] = {
     "x_tau_j_applied": lambda e: e.act["tau_j"],    # the joint torque the physics received
     "x_tau_m_enc": lambda e: e.act["tau_m_enc"],    # the applied motor torque the logged encoder reading reflects
     "tau_j_safe": lambda e: e.act["tau_j_safe"],
+    "tau_j_safe_lo": lambda e: e.act["tau_j_safe_lo"],  # the safe interval's lower end (-tau_j_safe if symmetric)
     "tau_m_bound": lambda e: e.act["tau_m_bound"],
+    "tau_m_bound_lo": lambda e: e.act["tau_m_bound_lo"],
     "actions": lambda e: e.actions,
     "base_pos": lambda e: e.base_pos,
     "base_quat": lambda e: e.base_quat,

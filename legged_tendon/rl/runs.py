@@ -169,11 +169,11 @@ def load_checkpoint(path: Path, map_location: str = "cpu") -> dict:
         raise
     except FileNotFoundError:
         raise CheckpointError(f"{path}: checkpoint not found") from None
-    except Exception as exc:  # torch/zip/pickle errors of a cut or corrupt file
-        reason = " ".join(str(exc).split())[:160] or type(exc).__name__
+    except Exception as exc:  # noqa: BLE001 - torch/zip/pickle errors of a cut or corrupt file
+        reason = " ".join(str(exc).split()).split(". ")[0][:160] or type(exc).__name__  # its first sentence
         raise CheckpointError(f"{path}: cannot load checkpoint (truncated or corrupt?): {reason}") from None
-    if not isinstance(saved, dict) or "iter" not in saved:
-        raise CheckpointError(f"{path}: not a training checkpoint (no 'iter' entry)")
+    if not isinstance(saved, dict) or isinstance(saved.get("iter"), bool) or not isinstance(saved.get("iter"), int):
+        raise CheckpointError(f"{path}: not a training checkpoint (no integer 'iter' entry)")
     return saved
 
 
@@ -219,4 +219,4 @@ def find_checkpoint(run_dir: Path, checkpoint: int | None = None, report: Callab
         if bad:
             report(f"using {p} (the newest intact checkpoint of {run_dir})")
         return p
-    raise CheckpointError(f"{run_dir}: no intact checkpoint ({', '.join(bad)} do not load)")
+    raise CheckpointError(f"{run_dir}: no intact checkpoint (none of {', '.join(bad)} loads)")

@@ -114,7 +114,7 @@ def train_task(task: str, *, device: str, num_envs: int | None = None, seed: int
         progress(f"[train] resuming from {resume_from} (iteration {resume_iter}; continuing at {resume_iter + 1})")
         try:
             runner.load(str(resume_from), map_location=device)
-        except Exception as exc:  # loads, but does not fit this config (network sizes, observation widths)
+        except Exception as exc:  # noqa: BLE001 - loads, but does not fit this config (network sizes, obs widths)
             if run_dir is not None:
                 _remove_fresh_run_dir(run_dir)
             reason = " ".join(str(exc).split())[:200]

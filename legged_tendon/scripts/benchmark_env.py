@@ -11,12 +11,13 @@ Warm-up steps (kernel compilation, graph capture) are excluded from every timing
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
 import time
 import warnings
+
+from legged_tendon.utils.parser import OneLineParser
 
 os.environ.setdefault("GIT_PYTHON_REFRESH", "quiet")
 os.environ.setdefault("MUJOCO_GL", "disable")
@@ -201,7 +202,10 @@ def check_failures(rows: list[dict], tol: float) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from legged_tendon.utils.warp_log import quiet_warp
+
+    quiet_warp()  # Warp at warnings: no banner, no module-load lines
+    ap = OneLineParser(description=__doc__.splitlines()[0])
     ap.add_argument("--task", default="biped_jump")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--envs", type=int, nargs="+", default=[16, 64])

@@ -14,7 +14,6 @@ This is a benchmark, not a test: it asserts nothing about speed.
 
 from __future__ import annotations
 
-import argparse
 import platform
 import statistics
 import sys
@@ -25,6 +24,8 @@ from typing import Any
 
 import numpy as np
 import warp as wp
+
+from legged_tendon.utils.parser import OneLineParser
 
 NUM_LEGS = 2
 
@@ -155,7 +156,10 @@ def time_graph(fn: Callable[[], Any], device: str, repeats: int, min_block_s: fl
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from legged_tendon.utils.warp_log import quiet_warp
+
+    quiet_warp()  # Warp at warnings: no banner, no module-load lines
+    ap = OneLineParser(description=__doc__.splitlines()[0])
     ap.add_argument("--device", default="cpu", help="Warp device: cpu or cuda:N")
     ap.add_argument("--envs", type=int, nargs="+", default=[4096, 16384], help="numbers of environments")
     ap.add_argument("--repeats", type=int, default=5, help="timed blocks per measurement (median reported)")
@@ -166,7 +170,6 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if any(n < 1 for n in args.envs) or args.repeats < 1 or args.min_block <= 0:
         ap.error("--envs and --repeats must be >= 1 and --min-block > 0")
-    wp.config.log_level = wp.LOG_WARNING  # no init banner or module-load lines
     wp.init()
     try:
         dev = wp.get_device(args.device)

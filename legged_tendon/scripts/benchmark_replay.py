@@ -24,7 +24,6 @@ true candidate (strength 0.9, when it is in the grid). This is a benchmark, not 
 
 from __future__ import annotations
 
-import argparse
 import os
 import platform
 import statistics
@@ -38,6 +37,8 @@ os.environ.setdefault("MUJOCO_GL", "disable")
 
 import numpy as np
 import warp as wp
+
+from legged_tendon.utils.parser import OneLineParser
 
 RATE_HZ = 50.0
 
@@ -137,13 +138,18 @@ def sysid_replay_fn(log, params, C: int, rng: np.random.Generator) -> Callable[[
     data = prepare(log, params)
     eff = get_effect("coulomb_viscous")
     inst = EffectInstance(eff, log.joint_names.index("left_knee_pitch"), eff.null())
-    thetas = np.column_stack([rng.uniform(0.0, 3.0, C), rng.uniform(0.0, 1.0, C)])
+    thetas = np.tile(eff.null(), (C, 1))  # every parameter at its null (v_c: the sign-smoothing velocity) ...
+    thetas[:, 0] = rng.uniform(0.0, 3.0, C)  # ... then random F_c (N*m) and b (N*m*s/rad)
+    thetas[:, 1] = rng.uniform(0.0, 1.0, C)
     model = Model(data)
     return lambda: model.predict_all([inst], [thetas], C)
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from legged_tendon.utils.warp_log import quiet_warp
+
+    quiet_warp()  # Warp at warnings: no banner, no module-load lines
+    ap = OneLineParser(description=__doc__.splitlines()[0])
     ap.add_argument("--device", default="cpu", help="Warp/torch device: cpu or cuda:N")
     ap.add_argument("--samples", type=int, default=500, help="log samples T (50 Hz)")
     ap.add_argument("--candidates", type=int, default=8, help="candidate parameter sets C")
@@ -157,7 +163,6 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--samples must be >= 150 (3 s at 50 Hz: the fit needs a training and a held-out split); "
                  "--candidates, --k and --repeats >= 1")
     skip = {s.strip() for s in args.skip.split(",") if s.strip()}
-    wp.config.log_level = wp.LOG_WARNING
     wp.init()
     try:
         dev = wp.get_device(args.device)

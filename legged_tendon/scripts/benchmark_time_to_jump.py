@@ -17,11 +17,12 @@ import time
 
 LAUNCH = time.time()  # before the heavy imports: they are part of the time to a policy
 
-import argparse  # noqa: E402
 import json  # noqa: E402
 import os  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
+
+from legged_tendon.utils.parser import OneLineParser
 
 os.environ.setdefault("GIT_PYTHON_REFRESH", "quiet")
 os.environ.setdefault("MUJOCO_GL", "disable")
@@ -66,7 +67,10 @@ def evaluate_run(task: str, run_dir: Path, launch: float, device: str, eval_envs
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from legged_tendon.utils.warp_log import quiet_warp
+
+    quiet_warp()  # Warp at warnings: no banner, no module-load lines
+    ap = OneLineParser(description=__doc__.splitlines()[0])
     ap.add_argument("--task", default="biped_jump")
     ap.add_argument("--device", default="cuda:0")
     ap.add_argument("--num_envs", type=int, default=4096)

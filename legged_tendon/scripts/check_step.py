@@ -13,9 +13,10 @@ per observation term and exits 1 when observations, rewards or dones differ beyo
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
+
+from legged_tendon.utils.parser import OneLineParser
 
 os.environ.setdefault("GIT_PYTHON_REFRESH", "quiet")
 os.environ.setdefault("MUJOCO_GL", "disable")
@@ -56,7 +57,10 @@ def check(task: str, n: int, device: str, steps: int, compile_post: bool, tol: f
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from legged_tendon.utils.warp_log import quiet_warp
+
+    quiet_warp()  # Warp at warnings: no banner, no module-load lines
+    ap = OneLineParser(description=__doc__.splitlines()[0])
     ap.add_argument("--task", default="biped_jump")
     ap.add_argument("--device", default="cuda:0")
     ap.add_argument("--envs", type=int, nargs="+", default=[1024])

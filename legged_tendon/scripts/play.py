@@ -1,7 +1,7 @@
 """Play a trained policy:  python legged_tendon/scripts/play.py --task=biped_jump [--load_run R] [--checkpoint I]
 
-Prints jump metrics, exports the policy (TorchScript + ONNX), the rollout as measurement logs and a
-USD animation into <run>/exported/.
+Prints jump metrics, exports the policy (TorchScript + ONNX), the rollout as measurement logs, a plot,
+a USD animation and, with --video, an MP4 (MuJoCo's offscreen renderer through EGL) into <run>/exported/.
 """
 
 from __future__ import annotations
@@ -10,14 +10,21 @@ import os
 import sys
 
 os.environ.setdefault("GIT_PYTHON_REFRESH", "quiet")
-os.environ.setdefault("MUJOCO_GL", "disable")
+# MuJoCo reads MUJOCO_GL once, when newton first imports it: an OpenGL context (EGL) only for --video
+_VIDEO = "--video" in sys.argv[1:]
+os.environ.setdefault("MUJOCO_GL", "egl" if _VIDEO else "disable")
+if _VIDEO:
+    os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
 
 def main(argv: list[str] | None = None) -> int:
+    from legged_tendon.utils.warp_log import quiet_warp
+
+    quiet_warp()  # Warp at warnings: no banner, no module-load lines
     from legged_tendon.rl.play import add_play_args, play
     from legged_tendon.utils.cli import base_parser, check_args
 
-    ap = base_parser(__doc__.strip().splitlines()[0])
+    ap = base_parser(__doc__.strip().splitlines()[0], prog="play.py")
     add_play_args(ap)
     args = check_args(ap, ap.parse_args(argv))
     if args.seconds <= 0:

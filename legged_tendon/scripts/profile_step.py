@@ -14,12 +14,13 @@ Random actions (0.5 * N(0, 1)); warm-up steps are not timed.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
 import time
 from collections import defaultdict
+
+from legged_tendon.utils.parser import OneLineParser
 
 os.environ.setdefault("GIT_PYTHON_REFRESH", "quiet")
 os.environ.setdefault("MUJOCO_GL", "disable")
@@ -149,7 +150,10 @@ def format_report(r: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from legged_tendon.utils.warp_log import quiet_warp
+
+    quiet_warp()  # Warp at warnings: no banner, no module-load lines
+    ap = OneLineParser(description=__doc__.splitlines()[0])
     ap.add_argument("--task", default="biped_jump")
     ap.add_argument("--device", default="cuda:0")
     ap.add_argument("--envs", type=int, nargs="+", default=[4096])

@@ -17,6 +17,9 @@ os.environ.setdefault("NCCL_NVLS_ENABLE", "0")  # never NVLink multicast (can ta
 
 
 def main(argv: list[str] | None = None) -> int:
+    from legged_tendon.utils.warp_log import quiet_warp
+
+    quiet_warp()  # Warp at warnings: no banner, no module-load lines
     from pathlib import Path
 
     from legged_tendon.envs.base.config import ConfigError, resolve
@@ -25,7 +28,7 @@ def main(argv: list[str] | None = None) -> int:
     from legged_tendon.rl.train import train_task
     from legged_tendon.utils.cli import base_parser, check_args
 
-    ap = base_parser(__doc__.strip())
+    ap = base_parser(__doc__.strip(), prog="train.py")
     ap.add_argument("--distributed", action="store_true",
                     help="multi-GPU data-parallel training; start with torchrun --nproc_per_node=N")
     ap.add_argument("--max_time_s", type=float, default=None,

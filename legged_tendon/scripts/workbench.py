@@ -19,11 +19,19 @@ def _has_backend(argv: list[str]) -> bool:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from legged_tendon.utils.warp_log import quiet_warp
+
+    quiet_warp()  # Warp at warnings: no banner, no module-load lines
     args = list(sys.argv[1:] if argv is None else argv)
     if _has_backend(args):
         from legged_tendon.sysid.newton.cli import main as compare_main
 
-        return compare_main(args[1:])
+        try:
+            return compare_main(args[1:])
+        except OSError as exc:  # an unreadable/unwritable path: one line naming it, like every other error
+            where = f"{exc.filename}: {exc.strerror or exc}" if exc.filename is not None else str(exc)
+            print(f"workbench.py compare: error: {where}", file=sys.stderr)
+            return 2
     from legged_tendon.sysid.cli import main as cli_main
 
     return cli_main(args)

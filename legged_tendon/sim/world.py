@@ -134,7 +134,7 @@ class RobotWorlds:
             pipe = newton.CollisionPipeline(self.model, rigid_contact_max=self.solver.get_max_contact_count(),
                                             soft_contact_max=0)
             self.contacts = pipe.contacts()
-            self.sensor = SensorContact(self.model, sensing_bodies=list(foot_bodies), request_contact_attributes=False)
+            self.sensor = SensorContact(self.model, sensing_bodies=list(foot_bodies))
             self.observables = self.solver.observables(kinds=self.sensor.solver_observable_kinds, contacts=self.contacts)
         else:  # Newton collision pipeline feeds the maximal-coordinate solvers
             self._pipe = newton.CollisionPipeline(self.model)

@@ -74,7 +74,9 @@ def main_args(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--eval_envs", type=int, default=64, help="envs of each evaluation rollout")
     ap.add_argument("--eval_seconds", type=float, default=10.0, help="length of each evaluation rollout, s")
     ap.add_argument("--device", default=None, help="cuda:0 / cpu (default: CUDA if present)")
-    ap.add_argument("--out", default="logs/experiments", help="folder for runs, results.json and figures")
+    ap.add_argument("--out", default=None, help="folder for runs, results.json and figures (default: "
+                    "<log root>/experiments, the log root as for train.py: $LEGGED_TENDON_LOG_ROOT, else the checkout's "
+                    "logs/, else ./logs)")
     ap.add_argument("--report", default=None, help="Markdown report path (default: <out>/results.md)")
     ap.add_argument("--smoke", action="store_true", help="tiny CPU budget (CI)")
     ap.add_argument("--close_loop", action="store_true",

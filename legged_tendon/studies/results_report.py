@@ -18,6 +18,7 @@ import numpy as np
 from legged_tendon.rl.metrics import METRIC_LABELS
 from legged_tendon.studies.budget import REPORT_METRICS, TASKS
 from legged_tendon.studies.closed_loop import report_section
+from legged_tendon.utils.parser import OneLineParser
 
 
 def _mean_std(rows: list[dict], key: str) -> tuple[float, float]:
@@ -166,11 +167,10 @@ def write_report(results: dict, path: Path, command: str, hardware: str, fig_roo
 
 def main(argv: list[str] | None = None) -> int:
     """Re-render the Markdown report from an experiments folder's results.json (e.g. after editing it)."""
-    import argparse
     import json
     import sys
 
-    ap = argparse.ArgumentParser(description=main.__doc__)
+    ap = OneLineParser(description=main.__doc__)
     ap.add_argument("results_json", help="<out>/results.json written by legged_tendon/scripts/experiments.py")
     ap.add_argument("--report", default=None, help="Markdown path (default: results.md beside results.json)")
     ap.add_argument("--command", default=None, help="the experiments command to print (default: results.json's provenance)")

@@ -10,13 +10,16 @@
     report     the whole loop as an HTML report (progress on stderr)
     coverage   validation on generated data: interval coverage over seeds for one effect
 
-Every error is one line on stderr (``workbench.py: error: ...``) and exit status 2.
+Every error is one line on stderr (``workbench.py: error: ...``, naming the flag, file or value) and exit
+status 2: argparse's usage errors included, and output paths (--out, --json, --export) are checked before
+any work is done.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
@@ -25,6 +28,7 @@ from pathlib import Path
 from legged_tendon.assets.actuator_params import ActuatorParamsError
 from legged_tendon.assets.robot_params import RobotParamsError, load_robot_params, robot_dir
 from legged_tendon.measurements import LogError, write_log
+from legged_tendon.utils.parser import OneLineParser
 
 PROG = "workbench.py"
 
@@ -48,6 +52,8 @@ def _params_arg(text: str) -> dict[str, float]:
             out[k.strip()] = float(v)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{k.strip()}: {v!r} is not a number") from None
+        if not math.isfinite(out[k.strip()]):
+            raise argparse.ArgumentTypeError(f"{k.strip()}: expected a finite number, got {v!r}")
     return out
 
 
@@ -57,14 +63,14 @@ def _positive(kind):
             v = kind(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-        if not v > 0:
-            raise argparse.ArgumentTypeError(f"expected a value > 0, got {text!r}")
+        if not v > 0 or not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"expected a finite value > 0, got {text!r}")
         return v
     return conv
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog=PROG, description="legged_tendon model-validation workbench: compare, "
+    ap = OneLineParser(prog=PROG, description="legged_tendon model-validation workbench: compare, "
                                  "diagnose, add and refit actuator effects on measurement logs")
     sub = ap.add_subparsers(dest="cmd", required=True)
 
@@ -75,6 +81,9 @@ def build_parser() -> argparse.ArgumentParser:
                            help="MCAP logs: JSON/TOML file channel -> topic/field (+ joint_names), see docs/log_schema.md")
         p.add_argument("--robot", default="tendon_biped", help="robot folder under resources/robots")
         p.add_argument("--params", default=None, help="actuator parameter file (default: the robot's actuators.toml)")
+        p.add_argument("--effects", action="append", default=[], metavar="FILE",
+                       help="Python file with user effects to register first (repeatable; as $LEGGED_TENDON_EFFECTS; "
+                            "an exported file names them itself in effect_modules)")
         p.add_argument("--velocity", choices=("offline", "logged"), default=None,
                        help="joint states the effects see: offline Savitzky-Golay estimate or as logged (default: "
                             "logged for a simulated rollout, else offline)")
@@ -360,19 +369,60 @@ def cmd_coverage(args) -> int:
     return 0
 
 
+def _output_path_error(flag: str, value: str | None) -> str | None:
+    """Why ``value`` cannot be written (folder missing, a folder itself), or None; checked before any work."""
+    if not value:
+        return None
+    p = Path(value)
+    if p.is_dir():
+        return f"{flag}: {p} is a folder (expected a file name)"
+    if not p.parent.is_dir():
+        return f"{flag}: {p}: folder {p.parent} does not exist"
+    return None
+
+
+def _check_args(args) -> str | None:
+    """Argument checks common to the subcommands (one message, or None)."""
+    for name in ("top", "seeds"):
+        v = getattr(args, name, None)
+        if v is not None and v < 1:
+            return f"--{name} must be >= 1, got {v}"
+    for flag in ("json", "export", "out"):
+        if args.cmd == "report" and flag == "out":  # a folder (run_report checks it)
+            continue
+        msg = _output_path_error(f"--{flag}", getattr(args, flag, None))
+        if msg:
+            return msg
+    return None
+
+
+def _os_error(exc: OSError) -> str:
+    """``<file>: <reason>`` of an OSError (permission, a folder where a file was expected, ...)."""
+    if exc.filename is not None:
+        return f"{exc.filename}: {exc.strerror or exc}"
+    return str(exc)
+
+
 def main(argv: list[str] | None = None) -> int:
     from legged_tendon.actuator.effects import EffectError
     from legged_tendon.sysid.export import ExportError
 
     ap = build_parser()
     args = ap.parse_args(argv)
+    if msg := _check_args(args):
+        return _err(msg)
     try:
+        if getattr(args, "effects", None):  # user effect files, before any actuator file is read
+            from legged_tendon.actuator.effects import load_effect_modules
+
+            load_effect_modules(args.effects, where="--effects")
         return {"generate": cmd_generate, "compare": cmd_compare, "analyse": cmd_analyse, "diagnose": cmd_diagnose,
                 "refit": cmd_refit, "identify": cmd_identify, "export": cmd_export, "report": cmd_report,
                 "coverage": cmd_coverage}[args.cmd](args)
-    except (LogError, EffectError, ActuatorParamsError, RobotParamsError, ExportError, FileNotFoundError,
-            FileExistsError, ValueError) as exc:
+    except (LogError, EffectError, ActuatorParamsError, RobotParamsError, ExportError, ValueError) as exc:
         return _err(str(exc))
     except BrokenPipeError:  # output piped into head & co.
         sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - keep Python from failing at exit
         return 0
+    except OSError as exc:  # a missing, unreadable or unwritable file or folder (the message names it)
+        return _err(_os_error(exc))

@@ -15,7 +15,8 @@
   the rigid transmission (tendon stretch, slack, backlash, coupling error).
 * **Simulated rollouts** (``play.py``, ``rl.rollout``) are measurements too: they carry the joint state
   the controller read (``x_q_ctrl``, ``x_qd_ctrl``), which the replay then uses (exact, noise-free: the
-  logged velocity is kept), and the replay clips with the logged bound (the controller's own).
+  logged velocity is kept), and the replay clips with the logged bound (the controller's own): the interval
+  [tau_m_bound_lo, tau_m_bound], or [-tau_m_bound, tau_m_bound] for a log without the lower end.
   Samples flagged in ``x_replay_invalid`` (the first one, resets) are left out.
 * **Unit plausibility.** A joint or motor angle that looks like degrees, or a torque off by a gear
   ratio, gives a warning in ``ReplayData.warnings`` (the command line prints them).
@@ -28,7 +29,14 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy.signal import savgol_filter
 
-from legged_tendon.actuator.numpy_chain import ELASTIC, ENCODER_TORQUE, OUTPUTS, ChainInputs, controller_bound, workbench_spec
+from legged_tendon.actuator.numpy_chain import (
+    ELASTIC,
+    ENCODER_TORQUE,
+    OUTPUTS,
+    ChainInputs,
+    controller_bound,
+    workbench_spec,
+)
 from legged_tendon.assets.actuator_params import ActuatorParams
 from legged_tendon.kernels.transmission_ref import joint_to_motor_pos
 from legged_tendon.measurements import CTRL_Q, CTRL_QD, REPLAY_INVALID, Log, LogError, validate_log
@@ -101,7 +109,8 @@ class ReplayData:
         valid: (T,) samples usable for comparison.
         train, held: (T,) masks of the two splits (both within ``valid``).
         phases: (T,) phase names.
-        bound: recomputed controller bound {"tau_m_bound", "tau_j_safe"} (T, D), controller view.
+        bound: recomputed controller bound {"tau_m_bound", "tau_m_bound_lo", "tau_j_safe", "tau_j_safe_lo"} (T, D),
+            controller view (upper and lower ends of the intervals).
         delay_samples: the sensor delay in samples.
         q_meas, qd_meas: joint position and velocity as logged, aligned (before the state estimate).
         sigma: channel -> (D,) noise scale per column (set by the model: inf = column unused).
@@ -209,10 +218,14 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
     q_meas = _shift_back(raw["q"], n)
     qd_meas = _shift_back(raw["qd"], n)
     q, qd = state_estimate(q_meas, qd_meas, dt, config)
-    clip = log["tau_m_bound"] if view and "tau_m_bound" in log else bound["tau_m_bound"]
+    if view and "tau_m_bound" in log:  # the controller's own clip interval (symmetric if the log has no lower end)
+        clip = log["tau_m_bound"]
+        clip_lo = log["tau_m_bound_lo"] if "tau_m_bound_lo" in log else -clip
+    else:
+        clip, clip_lo = bound["tau_m_bound"], bound["tau_m_bound_lo"]
     inputs = ChainInputs.build(spec, tau_cmd=raw["tau_cmd"], bound=clip, q=q, qd=qd, dt=dt,
                                joint_names=log.joint_names, elastic=elastic, encoder_torque=config.encoder_torque,
-                               tau_enc=log["x_tau_m_enc"] if "x_tau_m_enc" in log else None)
+                               tau_enc=log["x_tau_m_enc"] if "x_tau_m_enc" in log else None, bound_lo=clip_lo)
     measured: dict[str, np.ndarray] = {}
     for c in outs:
         if c == "enc_err":
@@ -240,7 +253,7 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
     phases = phase_labels(contact, vz if contact is not None else np.zeros(T), dt)
     return ReplayData(log=log, params=params, config=config, inputs=inputs, measured=measured, valid=valid,
                       train=train, held=held, phases=phases,
-                      bound={"tau_m_bound": bound["tau_m_bound"], "tau_j_safe": bound["tau_j_safe"]},
+                      bound={k: bound[k] for k in ("tau_m_bound", "tau_m_bound_lo", "tau_j_safe", "tau_j_safe_lo")},
                       delay_samples=n, q_meas=q_meas, qd_meas=qd_meas, warnings=tuple(warnings))
 
 
@@ -314,5 +327,6 @@ def perturbed(data: ReplayData, rng: np.random.Generator, scale: float = 1.0, wi
     q, qd = state_estimate(q_meas, qd_meas, data.inputs.dt, cfg)
     inputs = ChainInputs.build(data.inputs.spec, tau_cmd=data.inputs.tau_cmd, bound=data.inputs.bound, q=q, qd=qd,
                                dt=data.inputs.dt, joint_names=data.joint_names, elastic=data.inputs.elastic,
-                               encoder_torque=data.inputs.encoder_torque, tau_enc=data.inputs.tau_enc)
+                               encoder_torque=data.inputs.encoder_torque, tau_enc=data.inputs.tau_enc,
+                               bound_lo=data.inputs.bound_lo)
     return replace(data, inputs=inputs, q_meas=q_meas, qd_meas=qd_meas)

@@ -10,7 +10,8 @@ For every registered effect and every column it applies to:
      squares one bounded Gauss-Newton step would remove, gain = ||r||^2 - min_{d in bounds} ||r + J d||^2;
      the statistic gain / s^2 (s^2 = residual variance after that step) is chi^2(p) under "effect
      absent". Parameters that are not identified at the null (``nuisance``: a Stribeck velocity, a
-     pretension) are profiled over a grid and the p-value is Bonferroni-corrected for the grid.
+     pretension) are profiled over a grid and the p-value is Bonferroni-corrected for the grid; the
+     grid of a discrete one (the cogging period) is every integer in its bounds.
    * ``screen = "profile"`` (not differentiable at the null: saturation limits, backlash): the
      likelihood is profiled over a grid of the parameter from the null to its far bound; the best
      gain is tested as chi^2(1), Bonferroni-corrected for the grid.
@@ -198,13 +199,16 @@ def affected_columns(model: Model, effect: Effect, joint: int, cols: Sequence[tu
 
 def score_test(prob: Problem, effect: Effect) -> tuple[float, int, int, np.ndarray]:
     """(statistic, df, grid size, best theta) of the bounded score test (profiled over nuisance)."""
-    nuis = [i for i, p in enumerate(effect.params) if p.nuisance]
-    ident = [i for i, p in enumerate(effect.params) if not p.nuisance]
+    nuis = [i for i, p in enumerate(effect.params) if p.nuisance or p.discrete]  # profiled over a grid
+    ident = [i for i, p in enumerate(effect.params) if not (p.nuisance or p.discrete)]
     x_null = prob.to_x(effect.null())
     if nuis:
         grids = []
         for i in nuis:
             p = effect.params[i]
+            if p.discrete:  # every admissible integer (for a period: the residual's periodogram)
+                grids.append(p.grid())
+                continue
             lo = max(p.lower, min(g[0] for g in p.gen) * 0.5)
             hi = min(p.upper, max(g[1] for g in p.gen) * 1.5)
             g = np.geomspace(max(lo, 1e-9), hi, NUISANCE_GRID) if lo > 0 else np.linspace(lo, hi, NUISANCE_GRID)
@@ -275,14 +279,19 @@ def profile_test(prob: Problem, effect: Effect) -> tuple[float, int, int, np.nda
 
 def quick_fit(prob: Problem, theta0: np.ndarray) -> np.ndarray:
     # start strictly inside the bounds: from a start on a bound the step-size test stops at once
-    margin = np.minimum(0.01, 0.25 * (prob.hi - prob.lo))
-    x0 = np.clip(prob.to_x(theta0), prob.lo + margin, prob.hi - margin)
-    try:
-        sol = least_squares(prob.fun, x0, jac=prob.jac, bounds=(prob.lo, prob.hi), max_nfev=QUICK_FIT_NFEV,
-                            method="trf", x_scale=1.0)
-        x = sol.x
-    except ValueError:
-        x = x0
+    # (only the free entries move: a discrete parameter stays at the grid value the screening chose)
+    idx, embed = prob.free_part(prob.to_x(theta0))
+    lo, hi = prob.lo[idx], prob.hi[idx]
+    margin = np.minimum(0.01, 0.25 * (hi - lo))
+    z0 = np.clip(prob.to_x(theta0)[idx], lo + margin, hi - margin)
+    x = embed(z0)
+    if idx.size:
+        try:
+            sol = least_squares(lambda z: prob.fun(embed(z)), z0, jac=lambda z: prob.jac(embed(z))[:, idx],
+                                bounds=(lo, hi), max_nfev=QUICK_FIT_NFEV, method="trf", x_scale=1.0)
+            x = embed(sol.x)
+        except ValueError:
+            pass
     if prob.cost(x) > prob.cost(prob.to_x(theta0)):
         x = prob.to_x(theta0)
     return prob.to_theta(x)

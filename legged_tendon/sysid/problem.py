@@ -38,13 +38,29 @@ class Problem:
         self.x0 = self.to_x(np.concatenate([inst.theta for inst in self.free]))
         self.names = [f"{inst.label(base.data.joint_names)}.{p.name}" for inst in self.free for p in inst.effect.params]
         self.units = [p.unit for inst in self.free for p in inst.effect.params]
-        self.fixed = np.zeros(self.x0.size, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
+        given = np.zeros(self.x0.size, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
+        # an integer design parameter (the cogging period) is chosen by the screening's grid and held there
+        self.discrete = np.concatenate([inst.effect.discrete() for inst in self.free]) if self.free else given.copy()
+        self.fixed = given | self.discrete
         self._cache: tuple[np.ndarray, np.ndarray] | None = None
         self.evaluations = 0
 
     @property
     def size(self) -> int:
         return int(self.x0.size)
+
+    def free_part(self, x_start: np.ndarray):
+        """(index of the entries an optimiser may move, embed) for a start ``x_start``: ``embed(z)`` is the full
+        vector with those entries z and the fixed ones (``fixed``: given or discrete) at their start value."""
+        idx = np.flatnonzero(~self.fixed)
+        base = np.asarray(x_start, dtype=np.float64).copy()
+
+        def embed(z: np.ndarray) -> np.ndarray:
+            x = base.copy()
+            x[idx] = z
+            return x
+
+        return idx, embed
 
     def to_theta(self, x: np.ndarray) -> np.ndarray:
         return self.null + np.asarray(x) * self.scale

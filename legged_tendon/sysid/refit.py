@@ -32,7 +32,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import least_squares, minimize
+from scipy.optimize import OptimizeResult, least_squares, minimize
 
 from legged_tendon.actuator.effects import EffectInstance
 from legged_tendon.sysid.data import perturbed
@@ -54,7 +54,8 @@ class ParamEstimate:
         param: parameter name; unit: its unit.
         value: estimate; stderr: standard error; ci: 95 % interval (lo, hi).
         bounds: physical bounds.
-        ci_method: "jacobian (HAC)", "jacobian (iid)" or "likelihood ratio" (+ "input-error bound").
+        ci_method: "jacobian (HAC)", "jacobian (iid)" or "likelihood ratio" (+ "input-error bound"); "held ..." for a
+            parameter the fit holds (an integer design parameter: ci = (value, value), stderr 0).
         at_bound: the estimate sits on a bound.
         eiv_bias: bound on the bias from errors in the estimated joint states (added to both interval ends).
     """
@@ -133,20 +134,32 @@ INWARD = 0.01  # start at least this far inside the bounds (normalised units: 1 
 
 def _lsq(prob: Problem, x0: np.ndarray, loss: str, max_nfev: int):
     # a start on a bound (an effect's null is often one) lets the step-size test stop at once
-    margin = np.minimum(INWARD, 0.25 * (prob.hi - prob.lo))
-    x0 = np.clip(x0, prob.lo + margin, prob.hi - margin)
-    return least_squares(prob.fun, x0, jac=prob.jac, bounds=(prob.lo, prob.hi), loss=loss, f_scale=F_SCALE,
-                         method="trf", x_scale=1.0, max_nfev=max_nfev, xtol=1e-10, ftol=1e-10, gtol=1e-10)
+    # only the free entries move (a discrete or fixed one stays at its start value)
+    idx, embed = prob.free_part(x0)
+    lo, hi = prob.lo[idx], prob.hi[idx]
+    margin = np.minimum(INWARD, 0.25 * (hi - lo))
+    z0 = np.clip(x0[idx], lo + margin, hi - margin)
+    if idx.size == 0:
+        return OptimizeResult(x=embed(z0), status=1, nfev=0)
+    sol = least_squares(lambda z: prob.fun(embed(z)), z0, jac=lambda z: prob.jac(embed(z))[:, idx], bounds=(lo, hi),
+                        loss=loss, f_scale=F_SCALE, method="trf", x_scale=1.0, max_nfev=max_nfev, xtol=1e-10,
+                        ftol=1e-10, gtol=1e-10)
+    sol.x = embed(sol.x)
+    return sol
 
 
 def _nelder_mead(prob: Problem, x0: np.ndarray, maxiter: int) -> np.ndarray:
-    span = prob.hi - prob.lo
-    step = np.minimum(0.2 * np.maximum(np.abs(x0), 0.5), 0.25 * span)
-    simplex = np.vstack([x0] + [np.clip(x0 + np.eye(x0.size)[i] * step[i], prob.lo, prob.hi) for i in range(x0.size)])
-    res = minimize(lambda x: _robust(prob.fun(np.clip(x, prob.lo, prob.hi))), x0, method="Nelder-Mead",
-                   bounds=list(zip(prob.lo, prob.hi)),
+    idx, embed = prob.free_part(x0)
+    if idx.size == 0:
+        return x0.copy()
+    lo, hi = prob.lo[idx], prob.hi[idx]
+    z0 = x0[idx]
+    step = np.minimum(0.2 * np.maximum(np.abs(z0), 0.5), 0.25 * (hi - lo))
+    simplex = np.vstack([z0] + [np.clip(z0 + np.eye(z0.size)[i] * step[i], lo, hi) for i in range(z0.size)])
+    res = minimize(lambda z: _robust(prob.fun(embed(np.clip(z, lo, hi)))), z0, method="Nelder-Mead",
+                   bounds=list(zip(lo, hi)),
                    options={"initial_simplex": simplex, "maxiter": maxiter, "xatol": 1e-7, "fatol": 1e-6})
-    return np.clip(res.x, prob.lo, prob.hi)
+    return embed(np.clip(res.x, lo, hi))
 
 
 PROFILE_GRID = 24
@@ -320,6 +333,12 @@ def _intervals(prob: Problem, x: np.ndarray, r: np.ndarray, J: np.ndarray, ci: s
     pnames = [p.name for inst in prob.free for p in inst.effect.params]
     rss0 = float(r @ r)
     for i in range(P):
+        unit = [p.unit for inst in prob.free for p in inst.effect.params][i]
+        if prob.fixed[i]:  # held at its value (an integer design parameter): no interval
+            why = "held (an integer design parameter, chosen by the screening)" if prob.discrete[i] else "held fixed"
+            ests.append(ParamEstimate(labels[i], pnames[i], unit, float(theta[i]), 0.0, (float(theta[i]),) * 2,
+                                      (float(lo_b[i]), float(hi_b[i])), why, False))
+            continue
         v = Z95 * cov_x[:, i] / max(math.sqrt(max(cov_x[i, i], 0.0)), 1e-300)
         lo, hi = theta[i] - Z95 * sd[i], theta[i] + Z95 * sd[i]
         m_i = method
@@ -342,7 +361,6 @@ def _intervals(prob: Problem, x: np.ndarray, r: np.ndarray, J: np.ndarray, ci: s
             warns.append(f"{labels[i]}.{pnames[i]} = {theta[i]:.4g} is at its {side} physical bound: the "
                          "effect may be absent or the bound too tight; its interval is one-sided")
         lo, hi = max(lo, lo_b[i]), min(hi, hi_b[i])
-        unit = [p.unit for inst in prob.free for p in inst.effect.params][i]
         ests.append(ParamEstimate(labels[i], pnames[i], unit, float(theta[i]), float(sd[i]), (float(lo), float(hi)),
                                   (float(lo_b[i]), float(hi_b[i])), m_i, at_bound))
     for i in range(P):

@@ -19,7 +19,8 @@ from legged_tendon.measurements import Log
 from legged_tendon.sysid.data import ReplayConfig, ReplayData, prepare
 from legged_tendon.sysid.model import Model, estimate_sigma
 
-UNITS = {"tau_m": "N*m", "tau_j": "N*m", "enc_err": "rad", "tau_m_bound": "N*m", "tau_j_safe": "N*m"}
+UNITS = {"tau_m": "N*m", "tau_j": "N*m", "enc_err": "rad", "tau_m_bound": "N*m", "tau_m_bound_lo": "N*m",
+         "tau_j_safe": "N*m", "tau_j_safe_lo": "N*m"}
 
 
 @dataclass
@@ -85,10 +86,11 @@ class ActuatorBackend:
 
 
 def prediction_of(model: Model, backend: str = "actuator") -> Prediction:
-    """The Prediction of a Model (plus the bound check if the log has the controller's bound)."""
+    """The Prediction of a Model (plus the bound check if the log has the controller's bound: each end of the
+    clip interval the log carries)."""
     d = model.data
     checks = {}
-    for c in ("tau_m_bound", "tau_j_safe"):
+    for c in ("tau_m_bound", "tau_m_bound_lo", "tau_j_safe", "tau_j_safe_lo"):
         if c in d.log:
             checks[c] = (d.log[c], d.bound[c], d.valid)
     return Prediction(backend=backend, joint_names=d.joint_names, measured=dict(d.measured),

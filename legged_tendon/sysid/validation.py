@@ -70,9 +70,14 @@ def format_coverage(effect: str, rows: list[CoverageRow]) -> str:
     names = list(rows[0].covered) if rows else []
     lines = [f"coverage of {effect}: {len(rows)} seeds"]
     for n in names:
+        ests = [r.fit.estimates[[e.param for e in r.fit.estimates].index(n)] for r in rows]
+        if all(e.ci_method.startswith("held") for e in ests):  # an integer design parameter: no interval
+            hit = np.mean([e.value == r.true[n] for e, r in zip(ests, rows)])
+            lines.append(f"  {n:10s} held at the screening's integer (no interval): equal to the truth in "
+                         f"{100 * hit:5.1f} % of seeds")
+            continue
         cov = np.mean([r.covered[n] for r in rows])
-        z = [abs(r.fit.estimates[[e.param for e in r.fit.estimates].index(n)].value - r.true[n]) /
-             max(r.fit.estimates[[e.param for e in r.fit.estimates].index(n)].stderr, 1e-300) for r in rows]
+        z = [abs(e.value - r.true[n]) / max(e.stderr, 1e-300) for e, r in zip(ests, rows)]
         lines.append(f"  {n:10s} 95% CI covers the truth in {100 * cov:5.1f} % of seeds; median |z| {np.median(z):.2f}")
     lines.append(f"  held-out RMS / noise floor (worst fitted column): median {np.median([r.held_ratio for r in rows]):.3f}, "
                  f"max {max(r.held_ratio for r in rows):.3f}")

@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import ast
 import re
-import sys
 import warnings
 
 import torch
@@ -19,26 +18,13 @@ from legged_tendon.envs.base.config import ConfigError, resolve
 from legged_tendon.envs.base.observations import check_obs_names
 from legged_tendon.envs.base.setup import RobotSetup
 from legged_tendon.envs.registry import get_task, task_names
+from legged_tendon.utils.parser import OneLineParser
 
 CPU_DEFAULT_ENVS = 64
 
 
-class OneLineParser(argparse.ArgumentParser):
-    """An ArgumentParser whose errors are one line on stderr (``<prog>: error: <message>``), exit status 2
-    (no usage block; ``--help`` shows it). Subcommand parsers made by ``add_subparsers`` are of this class too."""
-
-    def error(self, message: str):
-        self.exit(2, f"{self.prog}: error: {' '.join(str(message).split())}\n")
-
-
-def fail(prog: str, message: str):
-    """Exit with one error line on stderr and status 2 (for errors found after parsing)."""
-    print(f"{prog}: error: {' '.join(str(message).split())}", file=sys.stderr, flush=True)
-    raise SystemExit(2)
-
-
-def base_parser(description: str) -> argparse.ArgumentParser:
-    ap = OneLineParser(description=description, formatter_class=argparse.RawDescriptionHelpFormatter)
+def base_parser(description: str, prog: str | None = None) -> argparse.ArgumentParser:
+    ap = OneLineParser(prog=prog, description=description, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--task", default="biped_jump", help=f"registered task ({', '.join(task_names())})")
     ap.add_argument("--num_envs", type=int, default=None, help="number of parallel environments")
     ap.add_argument("--seed", type=int, default=None, help="random seed (default: the train config's)")
@@ -77,6 +63,8 @@ def parse_overrides(items: list[str]) -> tuple[dict, dict]:
             value = ast.literal_eval(raw.strip())
         except (ValueError, SyntaxError):
             value = raw.strip()
+            if value.lower().lstrip("+-") in ("nan", "inf", "infinity"):
+                value = float(value)  # a number, so the config check says "finite" (not "a string")
         (env if target == "env" else train)[rest] = value
     return env, train
 

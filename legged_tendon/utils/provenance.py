@@ -13,6 +13,8 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from legged_tendon import REPO_ROOT
+
 PACKAGES = ("legged_tendon", "warp-lang", "newton", "mujoco-warp", "mujoco", "torch", "rsl-rl-lib", "numpy", "scipy")
 
 
@@ -25,8 +27,6 @@ def _version(name: str) -> str | None:
 
 def git_state(root: Path | None = None) -> dict[str, Any]:
     """{"commit", "dirty"} of the checkout the package runs from (None for an installed package)."""
-    from legged_tendon import REPO_ROOT
-
     root = root or REPO_ROOT
     if not (root / ".git").exists():
         return {"commit": None, "dirty": None}

@@ -64,6 +64,11 @@ class Param:
         nuisance: not identified at the null (e.g. a Stribeck velocity when the Stribeck force is
             zero); the screening test profiles over a grid of it.
         doc: one-line meaning.
+        discrete: an integer-valued design parameter (e.g. the cogging periods per motor revolution): its
+            bounds and null are integers, every parameter vector holds it rounded to an integer, the
+            screening test profiles over every integer in its bounds (with ``nuisance``: a periodogram of
+            the residual), and the fit holds it at the chosen value (no interval; the effect's ``apply``
+            must use it as an integer).
     """
 
     name: str
@@ -74,6 +79,7 @@ class Param:
     gen: tuple[tuple[float, float], ...]
     nuisance: bool = False
     doc: str = ""
+    discrete: bool = False
 
     def __post_init__(self) -> None:
         where = f"parameter {self.name!r}"
@@ -89,6 +95,16 @@ class Param:
         for lo, hi in self.gen:
             if not self.lower <= lo <= hi <= self.upper:
                 raise EffectError(f"{where}: gen interval {(lo, hi)} outside the bounds {(self.lower, self.upper)}")
+            if self.discrete and math.floor(hi) < math.ceil(lo):
+                raise EffectError(f"{where}: discrete, but gen interval {(lo, hi)} holds no integer")
+        if self.discrete and not all(float(v).is_integer() for v in vals):
+            raise EffectError(f"{where}: discrete, so lower, upper and null must be integers, got {vals}")
+
+    def grid(self) -> np.ndarray:
+        """Every admissible value of a discrete parameter (the integers in its bounds)."""
+        if not self.discrete:
+            raise EffectError(f"parameter {self.name!r} is not discrete")
+        return np.arange(self.lower, self.upper + 1.0)
 
     @property
     def scale(self) -> float:
@@ -195,6 +211,11 @@ class Effect:
         return np.array([p.scale for p in cls.params], dtype=np.float64)
 
     @classmethod
+    def discrete(cls) -> np.ndarray:
+        """(p,) bool: the discrete (integer design) parameters, which the fit holds at their value."""
+        return np.array([p.discrete for p in cls.params], dtype=bool)
+
+    @classmethod
     def to_vector(cls, values: dict[str, float] | np.ndarray | None) -> np.ndarray:
         """Parameter vector from a name -> value dict (missing names take their null) or an array."""
         if values is None:
@@ -209,11 +230,13 @@ class Effect:
                 if p.name in values:
                     vec[i] = float(values[p.name])
         else:
-            vec = np.asarray(values, dtype=np.float64).reshape(-1)
+            vec = np.array(values, dtype=np.float64).reshape(-1)
             if vec.shape != (len(cls.params),):
                 raise EffectError(f"effect {cls.name!r}: expected {len(cls.params)} parameters, got {vec.shape[0]}")
         if not np.all(np.isfinite(vec)):
             raise EffectError(f"effect {cls.name!r}: parameters must be finite, got {vec.tolist()}")
+        disc = cls.discrete()
+        vec[disc] = np.round(vec[disc])  # an integer design parameter: the value the chain uses
         lo, hi = cls.lower(), cls.upper()
         bad = np.flatnonzero((vec < lo) | (vec > hi))
         if bad.size:
@@ -232,7 +255,8 @@ class Effect:
         vec = np.empty(len(self.params))
         for i, p in enumerate(self.params):
             lo, hi = p.gen[int(rng.integers(len(p.gen)))]
-            vec[i] = rng.uniform(lo, hi)
+            # a discrete parameter: an integer of the interval, each equally likely
+            vec[i] = rng.integers(math.ceil(lo), math.floor(hi) + 1) if p.discrete else rng.uniform(lo, hi)
         return vec
 
     # ------------------------------------------------------------------ physics

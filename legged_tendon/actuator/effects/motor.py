@@ -47,12 +47,14 @@ class Cogging(Effect):
     index = "motor"
     params = (Param("a_s", "N*m", -10.0, 10.0, 0.0, ((-1.5, -0.4), (0.4, 1.5)), doc="sine amplitude"),
               Param("a_c", "N*m", -10.0, 10.0, 0.0, ((-1.5, -0.4), (0.4, 1.5)), doc="cosine amplitude"),
-              Param("n", "1/rev", 1.0, 24.0, 6.0, ((4.0, 8.0),), nuisance=True,
-                    doc="periods per motor revolution (rounded to an integer)"))
+              Param("n", "1/rev", 1.0, 24.0, 6.0, ((4.0, 8.0),), nuisance=True, discrete=True,
+                    doc="periods per motor revolution (an integer: a design parameter of the motor)"))
     channels = ("tau_m", "tau_j", "enc_err")
     description = ("The motor's magnets and slots make a torque ripple periodic in the motor angle theta_m = "
-                   "(A^T q)_i: u' = u + a_s sin(n theta_m) + a_c cos(n theta_m), n = round(n) periods per revolution "
-                   "(amplitude sqrt(a_s^2 + a_c^2)).")
+                   "(A^T q)_i: u' = u + a_s sin(n theta_m) + a_c cos(n theta_m), n periods per revolution "
+                   "(amplitude sqrt(a_s^2 + a_c^2)). n is an integer set by the motor's slots and poles: the "
+                   "screening picks it from the residual's periodogram in the motor angle (n = 1 .. 24) and the fit "
+                   "holds it there; a_s and a_c are fitted.")
     excitation = "slow motion over several motor revolutions at low load"
     warp = {"motor": cogging_wp}
 

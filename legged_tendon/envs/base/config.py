@@ -185,6 +185,8 @@ def _check_value(path: str, v: Any, ref: Any) -> Any:
             raise ConfigError(f"{path}: expected a number, got {_kind(v)} {v!r}")
         return float(v)
     if isinstance(ref, str):
+        if ref == "auto" and isinstance(v, bool):  # a tri-state option: True, False or "auto"
+            return v
         if not isinstance(v, str):
             raise ConfigError(f"{path}: expected a string, got {_kind(v)} {v!r}")
         return v

@@ -32,6 +32,7 @@ from legged_tendon.envs.base.post_physics import PostPhysics
 from legged_tendon.envs.base.random_pool import RandomPool
 from legged_tendon.envs.base.rewards import BaseRewards
 from legged_tendon.envs.base.setup import RobotSetup
+from legged_tendon.envs.base.train_metrics import TrainMetrics
 from legged_tendon.sim.device import share_stream_with_torch
 from legged_tendon.sim.world import RobotWorlds, SimSettings
 
@@ -187,6 +188,7 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         self.bad_state_count = torch.zeros((), device=dev)
         self.nonfinite_action_steps = torch.zeros((), device=dev)  # env-steps whose action had a non-finite entry
         self.nonfinite_action_steps_per_env = torch.zeros(n, dtype=torch.long, device=dev)  # the same, per env
+        self.train_metrics = TrainMetrics(n, dev)  # the paper's metrics for tensorboard (over-bound share, ...)
         # derived state (written in place by _update_state)
         q, qd = self.joint_q, self.joint_qd
         self.base_pos, self.base_quat = q[:, :3], q[:, 3:7]
@@ -209,7 +211,8 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         # (N,) per env, sums to "/actuator/nonfinite_action_steps"
         self.extras: dict[str, Any] = {"episode": {f"rew_{k}": torch.zeros((), device=dev) for k in self.episode_sums},
                                        "log": {"/sim/bad_state_resets": self.bad_state_count,
-                                               "/actuator/nonfinite_action_steps": self.nonfinite_action_steps},
+                                               "/actuator/nonfinite_action_steps": self.nonfinite_action_steps,
+                                               **self.train_metrics.log},
                                        "nonfinite_action_steps_per_env": self.nonfinite_action_steps_per_env,
                                        "time_outs": self.time_out_buf}
         self._update_state()
@@ -260,6 +263,7 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         self.bad_state_count.zero_()
         self.nonfinite_action_steps.zero_()
         self.nonfinite_action_steps_per_env.zero_()
+        self.train_metrics.clear()
         self.reset()
 
     @property
@@ -333,6 +337,7 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         self._update_state()
         self._check_termination()
         self._compute_reward()
+        self.train_metrics.update(self.act, self.base_pos[:, 2] - self.base_init_height, self.reset_buf)
         self._reset_done()
 
     def _post_obs(self) -> None:

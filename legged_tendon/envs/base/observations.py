@@ -122,8 +122,11 @@ class BaseObservations:
         return self.foot_force
 
     def _obs_torque_headroom(self) -> torch.Tensor:
-        """Applied joint torque over the dynamic safe bound (D); > 1 means over the bound."""
-        return self.act["tau_j"] / (self.act["tau_j_safe"] + 1.0)
+        """Where the applied joint torque sits in the dynamic safe interval [lo, hi] (D): (tau_j - centre) /
+        (half-width + 1 N*m), so about -1 / +1 at the ends and |.| > 1 over the bound; for a symmetric bound
+        (lo = -hi) this is tau_j / (tau_j_safe + 1)."""
+        hi, lo = self.act["tau_j_safe"], self.act["tau_j_safe_lo"]
+        return (self.act["tau_j"] - 0.5 * (hi + lo)) / (0.5 * (hi - lo) + 1.0)
 
     def _obs_actuator_params(self) -> torch.Tensor:
         """Privileged: randomised lambda (tendon joints, x10) and tendon stiffness relative to nominal - 1 (3)."""

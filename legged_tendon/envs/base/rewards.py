@@ -26,7 +26,9 @@ class BaseRewards:
         return (lo + hi).sum(1)
 
     def _reward_torque_limits(self) -> torch.Tensor:
-        """Soft-limit penalty sum_i max(|tau_cmd| - 0.95 tau_m,safe, 0), N*m (paper eq. 31)."""
+        """Soft-limit penalty: sum_i of the distance of tau_cmd,i outside centre_i +- 0.95 half-width_i of the motor
+        bound interval [tau_m_bound_lo, tau_m_bound], N*m (paper eq. 31: max(|tau_cmd| - 0.95 tau_m,safe, 0) for a
+        symmetric bound); computed by the actuator chain."""
         return self.act_penalty.sum(1)
 
     def _reward_action_rate(self) -> torch.Tensor:

@@ -28,6 +28,7 @@ from legged_tendon.assets.mjcf_writer import initial_base_height
 from legged_tendon.assets.robot_params import JOINT_NAMES, LEG_NAMES, RobotParams, load_robot_params
 from legged_tendon.envs.base.config import Cfg, ConfigError
 
+
 def mjcf_joint_names(path: Path) -> tuple[str, ...]:
     """Names of the MJCF's actuated (hinge/slide) joints in document order (Newton's DOF order)."""
     try:

@@ -16,6 +16,8 @@ import json
 import sys
 from pathlib import Path
 
+from legged_tendon.utils.parser import OneLineParser
+
 PROG = "workbench.py compare"
 
 
@@ -47,7 +49,7 @@ def _candidate(text: str) -> dict:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog=PROG, description="whole-robot compare by k-step multiple shooting in Newton")
+    ap = OneLineParser(prog=PROG, description="whole-robot compare by k-step multiple shooting in Newton")
     ap.add_argument("--backend", choices=("actuator", "newton"), required=True)
     ap.add_argument("--log", required=True, help="log with q, qd, base_pos, base_quat, base_lin_vel, base_ang_vel "
                     "and q_target (P mode) or tau_cmd (T mode)")
@@ -68,7 +70,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str]) -> int:
     """Run ``compare`` with a ``--backend`` (argv without the subcommand name)."""
-    pre = argparse.ArgumentParser(add_help=False)
+    pre = OneLineParser(add_help=False)
     pre.add_argument("--backend", choices=("actuator", "newton"))
     known, rest = pre.parse_known_args(argv)
     if known.backend == "actuator":
@@ -76,9 +78,9 @@ def main(argv: list[str]) -> int:
 
         return cli_main(["compare"] + rest)
     args = build_parser().parse_args(argv)
-    import warp as wp
+    from legged_tendon.utils.warp_log import quiet_warp
 
-    wp.config.log_level = wp.LOG_WARNING  # no init banner or module-load lines
+    quiet_warp()  # no init banner or module-load lines
     from legged_tendon.assets.actuator_params import ActuatorParamsError, load_actuator_params
     from legged_tendon.envs.base.config import ConfigError
     from legged_tendon.measurements import LogError, read_log
