@@ -176,8 +176,12 @@ def test_quaternion_norm():
     quat = full_channels()["base_quat"]
     quat[8] *= 1.02
     raises(with_channel("base_quat", quat), "'base_quat' sample 8 (t = 0.16 s)", "norm 1.02")
+    short = full_channels()["base_quat"]
+    short[3] *= 0.97  # too short is as wrong as too long
+    raises(with_channel("base_quat", short), "'base_quat' sample 3 (t = 0.06 s)", "norm 0.97")
     ok = full_channels()["base_quat"]
     ok[8] *= 1.005  # within 1e-2
+    ok[9] *= 0.995
     validate_log(with_channel("base_quat", ok))
 
 
