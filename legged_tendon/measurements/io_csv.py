@@ -55,7 +55,7 @@ def _warn_cut(path: Path, lineno: int, last_value: str, rows_read: int) -> None:
     if not rows_read:
         raise LogError(f"{what} (every row must end with a newline; add one if the file is complete)")
     warnings.warn(f"{what}: left out ({rows_read} rows read; add a newline if the file is complete)", LogWarning,
-                  stacklevel=5)
+                  stacklevel=5)  # the caller of read_log
 
 
 def _parse_fast(body: list[str], ncol: int) -> np.ndarray | None:
@@ -131,15 +131,10 @@ def read_csv(path: Path) -> Log:
     if not lines:
         raise LogError(f"{path}: no header row (empty file; truncated?)")
     header = [c.strip() for c in lines[0].split(",")]
-    body = lines[1:] if ends_with_newline else lines[1:-1]  # a last row without its line end: see _parse_rows
-    data = _parse_fast(body, len(header)) if len(body) > 1 else None
-    if data is None:  # the exact checks (and their messages), also for a last row without its line end
+    # the fast parser for a well-formed file; the exact checks (and their messages) otherwise, and for a file
+    # whose last row has no line end (rare: _parse_rows decides about that row)
+    data = _parse_fast(lines[1:], len(header)) if ends_with_newline and len(lines) > 2 else None
+    if data is None:
         data = _parse_rows(lines[1:], len(header), path, ends_with_newline)
-    elif not ends_with_newline:
-        last = lines[-1].split(",")
-        if len(last) != len(header) or not last[-1].strip():  # short or empty-ended: the exact messages
-            data = _parse_rows(lines[1:], len(header), path, ends_with_newline)
-        else:
-            _warn_cut(path, len(lines), last[-1], len(body))
     cols = [data[:, j] for j in range(len(header))]
     return build_log(unflatten(header, cols, joint_names, str(path)), meta, path)

@@ -332,8 +332,9 @@ def _intervals(prob: Problem, x: np.ndarray, r: np.ndarray, J: np.ndarray, ci: s
     labels = [inst.label(prob.base.data.joint_names) for inst in prob.free for _ in inst.effect.params]
     pnames = [p.name for inst in prob.free for p in inst.effect.params]
     rss0 = float(r @ r)
+    units = [p.unit for inst in prob.free for p in inst.effect.params]
     for i in range(P):
-        unit = [p.unit for inst in prob.free for p in inst.effect.params][i]
+        unit = units[i]
         if prob.fixed[i]:  # held at its value (an integer design parameter): no interval
             why = "held (an integer design parameter, chosen by the screening)" if prob.discrete[i] else "held fixed"
             ests.append(ParamEstimate(labels[i], pnames[i], unit, float(theta[i]), 0.0, (float(theta[i]),) * 2,
