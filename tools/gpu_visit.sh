@@ -5,13 +5,14 @@
 #   bash tools/gpu_visit.sh pack             pack only
 # Phases (each writes $ROOT/out/<phase>.txt):
 #   info      card, driver, package versions
-#   check     which device arrays differ graph vs eager after 3 steps; graph (with / without the Warp
-#             resets inside) and torch.compile alone vs eager, from construction
+#   check     eager vs eager (default and deterministic solver: the floor), graph vs no graph (1024, 4096;
+#             compiled 4096), compiled vs eager, all from construction; writes out/graph_ok when the graph
+#             checks pass (else ttj and exp train without the post-physics graph)
 #   profile   CUDA-event phase split + kernel table at 4096 and 16384 envs (compiled; graph + eager torch)
 #   bench     benchmark_env (1024 4096 16384), benchmark_kernels, benchmark_replay
 #   ttj       time to a jumping policy (4096 envs), every 10th checkpoint evaluated
 #   exp       experiments: 3 tasks x 5 seeds, 4096 envs, close the loop (EXP_ARGS adds/overrides arguments)
-# Variables: ROOT (default /root/lt), BENCH_ARGS (e.g. --graph), TTJ_S, EXP_ITERS, EXP_JOBS, EXP_CL_ITERS.
+# Variables: ROOT (default /root/lt), BENCH_ARGS (e.g. --no_graph), TTJ_S, EXP_ITERS, EXP_JOBS, EXP_CL_ITERS.
 set -u
 ROOT=${ROOT:-/root/lt}; mkdir -p "$ROOT/out"
 export PYTHONUNBUFFERED=1
@@ -30,18 +31,21 @@ for p in ("warp-lang", "newton", "mujoco", "mujoco-warp", "rsl-rl-lib", "tensord
 PY
   git log -1 --format="commit %H %s" 2>/dev/null || true
 }
-p_check() {
-  python legged_tendon/scripts/check_step.py --device cuda:0 --envs 256 --state 3; echo "state rc=$?"
-  python legged_tendon/scripts/check_step.py --device cuda:0 --envs 1024 --steps 20; echo "graph rc=$?"
-  python legged_tendon/scripts/check_step.py --device cuda:0 --envs 1024 --steps 20 --set sim.graph_warp_resets=False
-  echo "graph without Warp resets rc=$?"
-  python legged_tendon/scripts/check_step.py --device cuda:0 --envs 4096 --steps 20 --compile --no_graph
-  echo "compile rc=$?"
+p_check() {  # each line: what is compared, then OK/MISMATCH; graph_ok is written when the captures agree
+  python legged_tendon/scripts/check_step.py --device cuda:0 --envs 1024 --pair eager --nondeterministic
+  echo "eager vs eager, default solver rc=$?"
+  python legged_tendon/scripts/check_step.py --device cuda:0 --envs 1024 --pair eager; echo "eager vs eager rc=$?"
+  python legged_tendon/scripts/check_step.py --device cuda:0 --envs 1024 4096; g1=$?; echo "graph rc=$g1"
+  python legged_tendon/scripts/check_step.py --device cuda:0 --envs 4096 --compile; g2=$?; echo "graph + compile rc=$g2"
+  [ $g1 = 0 ] && [ $g2 = 0 ] && touch "$ROOT/out/graph_ok"
+  python legged_tendon/scripts/check_step.py --device cuda:0 --envs 4096 --compile --no_graph; echo "compile rc=$?"
+  [ $g1 = 0 ] || { python legged_tendon/scripts/check_step.py --device cuda:0 --envs 256 --state 3; echo "state rc=$?"; }
 }
+graph_set() { [ -f "$ROOT/out/graph_ok" ] || echo "--set env.sim.graph_post_physics=False"; }
 p_profile() {
   python legged_tendon/scripts/profile_step.py --device cuda:0 --envs 4096 16384 --json "$ROOT/out/profile.json"
-  python legged_tendon/scripts/profile_step.py --device cuda:0 --envs 4096 16384 --graph --compile off \
-    --json "$ROOT/out/profile_graph.json"
+  python legged_tendon/scripts/profile_step.py --device cuda:0 --envs 4096 16384 --compile off \
+    --json "$ROOT/out/profile_eager_torch.json"
 }
 p_bench() {
   timeout ${BENCH_S:-420} python legged_tendon/scripts/benchmark_env.py --device cuda:0 --envs ${BENCH_ENVS:-4096 16384 1024} \
@@ -52,13 +56,14 @@ p_bench() {
 }
 p_ttj() {
   python legged_tendon/scripts/benchmark_time_to_jump.py --device cuda:0 --num_envs 4096 --max_time_s ${TTJ_S:-100} \
-    --save_interval 10 --log_root "$ROOT/ttj" --eval_envs 32 --eval_seconds 6 \
+    --save_interval 10 --log_root "$ROOT/ttj" --eval_envs 32 --eval_seconds 6 ${TTJ_ARGS:-$(graph_set)} \
     --json "$ROOT/out/time_to_jump.json"; echo "ttj rc=$?"
 }
 p_exp() {
   python legged_tendon/scripts/experiments.py --device cuda:0 --num_envs 4096 --seeds 1 2 3 4 5 \
     --iterations ${EXP_ITERS:-200} --jobs ${EXP_JOBS:-5} --eval_envs 64 --eval_seconds 10 --close_loop \
-    --close_loop_iterations ${EXP_CL_ITERS:-150} --out "$ROOT/exp" ${EXP_ARGS:-}; echo "exp rc=$?"
+    --close_loop_iterations ${EXP_CL_ITERS:-150} --out "$ROOT/exp" ${EXP_ARGS:-$(graph_set | sed 's/env\.//')}
+  echo "exp rc=$?"
 }
 p_wait_bg() {  # wait for the phases started with start_bg (e.g. before timing anything)
   for f in "$ROOT"/bg_*.pid; do [ -f "$f" ] || continue; while kill -0 "$(cat "$f")" 2>/dev/null; do sleep 5; done; done

@@ -82,6 +82,28 @@ def compare_envs(env_a, env_b, steps: int = 20, seed: int = 0, action_std: float
     return d
 
 
+def pair_overrides(pair: str, graph: bool, compile_post: bool | str) -> tuple[dict, dict]:
+    """Env overrides (fast, reference) of a check pair.
+
+    ``"optimised"``: with a post-physics graph, the same env without it (the same compile setting, so the
+    capture alone is compared and must agree to rounding); without a graph, the compiled step against
+    the plain eager one. ``"eager"``: two plain eager envs (the run-to-run floor)."""
+    plain = {"sim.graph_post_physics": False, "sim.compile_post_physics": False}
+    if pair == "eager":
+        return dict(plain), dict(plain)
+    if pair != "optimised":
+        raise ValueError(f"pair: expected 'optimised' or 'eager', got {pair!r}")
+    fast = {"sim.graph_post_physics": graph, "sim.compile_post_physics": compile_post}
+    ref = {"sim.graph_post_physics": False, "sim.compile_post_physics": compile_post if graph else False}
+    return fast, ref
+
+
+def default_tol(graph: bool, compiled: bool) -> float:
+    """Allowed max |difference| of a check pair: 1e-5 where both envs run the same kernels (graph vs no
+    graph), 1e-3 for compiled vs eager (fused kernels round differently; contacts amplify it)."""
+    return 1e-3 if compiled and not graph else 1e-5
+
+
 def _arrays_of(obj, prefix: str, out: dict, depth: int = 0) -> None:
     """Collect torch tensors and Warp arrays reachable as attributes (one level into dicts)."""
     import warp as wp

@@ -1,7 +1,7 @@
 """Throughput benchmark: raw Newton physics vs the full env.step, time split, memory, host syncs, PPO.
 
     python legged_tendon/scripts/benchmark_env.py --device cuda:0 --envs 1024 4096 16384
-    python legged_tendon/scripts/benchmark_env.py --device cuda:0 --envs 4096 --graph --compile off
+    python legged_tendon/scripts/benchmark_env.py --device cuda:0 --envs 4096 --no_graph --compile off
     python legged_tendon/scripts/benchmark_env.py --device cpu --envs 16 64 --steps 20
 
 Prints one table (env steps/s of raw physics and of env.step with zero / random actions, their
@@ -60,10 +60,13 @@ def count_host_syncs(env, actions, steps: int = 5) -> float:
         torch.cuda.set_sync_debug_mode(0)
 
 
-def raw_physics_rate(env, steps: int) -> float:
+def raw_physics_rate(env, steps: int, moving: bool = False) -> float:
     """Seconds per control step of plain Newton: the same biped, solver settings and substeps in
-    separate worlds, standing under Newton's own implicit joint PD (no actuator chain, no env code),
-    graph-captured like the env's physics."""
+    separate worlds under Newton's own implicit joint PD (no actuator chain, no env code), graph-captured
+    like the env's physics. ``moving``: a new random PD target every control step (default pose + the
+    env's action scale x the benchmark's random actions, 0.5 N(0, 1)), so the solver meets the contact
+    and motion load of env.step with random actions; otherwise the robot stands."""
+    import torch
     import warp as wp
 
     from legged_tendon.sim.world import RobotWorlds
@@ -78,7 +81,16 @@ def raw_physics_rate(env, steps: int) -> float:
         with wp.ScopedCapture(device=env.wp_device) as cap:
             raw.step(None)
         graph = cap.graph
-    fn = (lambda: wp.capture_launch(graph)) if graph is not None else (lambda: raw.step(None))
+    step = (lambda: wp.capture_launch(graph)) if graph is not None else (lambda: raw.step(None))
+    fn = step
+    if moving:
+        target = wp.to_torch(raw.control.joint_target_q).view(env.num_envs, raw.coords)[:, 7:]
+        default = target.clone()
+        scale = 0.5 * float(env.cfg.control.action_scale)
+
+        def fn() -> None:
+            torch.add(default, torch.randn_like(default), alpha=scale, out=target)
+            step()
     sec = _rate(fn, env, steps)
     z = float(raw.joint_q.numpy()[:, 2].mean())
     if z < 0.6:
@@ -87,14 +99,17 @@ def raw_physics_rate(env, steps: int) -> float:
 
 
 def bench_size(task: str, n: int, device: str, steps: int, ppo_iters: int, compile_post: bool | str = "auto",
-               graph: bool = False, check_steps: int = 20, effects_file: str | None = None) -> dict:
+               graph: bool = True, check_steps: int = 20, effects_file: str | None = None) -> dict:
     import torch
     import warp as wp
 
-    from legged_tendon.envs.consistency import compare_envs
+    from legged_tendon.envs.consistency import compare_envs, default_tol, pair_overrides
     from legged_tendon.envs.registry import make_env
     from legged_tendon.scripts.profile_step import kernel_table, phase_split
 
+    import gc
+
+    gc.collect()  # the previous size's envs go before the memory baseline is read
     mem0 = torch.cuda.memory_allocated() if device.startswith("cuda") else 0
     wp_mem0 = wp.get_mempool_used_mem_current(device) if device.startswith("cuda") else 0
     over = {"env.num_envs": n, "domain_rand.push_robots": False, "sim.compile_post_physics": compile_post,
@@ -109,15 +124,22 @@ def bench_size(task: str, n: int, device: str, steps: int, ppo_iters: int, compi
     r = {"envs": n, "device": device, "build_s": build_s, "post_graph": env.post_graph is not None,
          "compiled": env.post_compiled}
     if r["post_graph"] or r["compiled"]:  # the optimised step must compute what the eager one computes
-        ref, _ = make_env(task, {**over, "sim.graph_post_physics": False, "sim.compile_post_physics": False},
-                          device=device)
-        d = compare_envs(env, ref, steps=check_steps)
+        # compared in MuJoCo-Warp's deterministic mode: in the default mode two identical runs differ
+        fast_over, ref_over = pair_overrides("optimised", r["post_graph"], compile_post)
+        det = {**over, "sim.deterministic": True}
+        fast, _ = make_env(task, {**det, **fast_over}, device=device)
+        ref, _ = make_env(task, {**det, **ref_over}, device=device)
+        d = compare_envs(fast, ref, steps=check_steps)
         r["check"] = d.format()
         r["check_obs_diff"], r["check_done_mismatch"] = d.obs, d.dones
-        ref.reset()
+        r["check_tol"] = default_tol(fast.post_graph is not None, fast.post_compiled)
+        del fast, ref
+        ref, _ = make_env(task, {**over, "sim.graph_post_physics": False, "sim.compile_post_physics": False},
+                          device=device)
         r["step_rand_eager_s"] = _rate(lambda: ref.step(rand()), ref, steps)
         del ref
     r["raw_s"] = raw_physics_rate(env, steps)
+    r["raw_moving_s"] = raw_physics_rate(env, steps, moving=True)
     env.reset()
     r["step_zero_s"] = _rate(lambda: env.step(zeros), env, steps)
     env.reset()
@@ -165,9 +187,12 @@ def _ppo_rate(env, task: str, device: str, iters: int) -> float:
 
 
 def format_table(rows: list[dict]) -> str:
-    """One line per env count; the phase shares (pre / physics / post / outputs) add up to 100 % of a
-    random-action step, chain% is the actuator chain's GPU kernel time in that step."""
-    hdr = (f"{'device':<8} {'envs':>6} {'raw phys/s':>11} {'step0 /s':>10} {'stepR /s':>10} {'ratio':>6} "
+    """One line per env count. raw phys/s: plain Newton, robot standing; rawM /s: plain Newton under
+    random PD targets (the motion load of random actions); step0 / stepR: env.step with zero / random
+    actions; ratio, ratioM: stepR against raw and rawM. The phase shares (pre / physics / post / outputs)
+    add up to 100 % of a random-action step, chain% is the actuator chain's GPU kernel time in that step."""
+    hdr = (f"{'device':<8} {'envs':>6} {'raw phys/s':>11} {'rawM /s':>10} {'step0 /s':>10} {'stepR /s':>10} "
+           f"{'ratio':>6} {'ratioM':>6} "
            f"{'pre%':>5} {'phys%':>6} {'post%':>6} {'out%':>5} {'chain%':>6} {'KB/env':>7} {'syncs':>5} "
            f"{'PPO samp/s':>11}")
     out = [hdr]
@@ -176,8 +201,10 @@ def format_table(rows: list[dict]) -> str:
         ph = r["phases_s"]
         tot = sum(ph.values())
         pct = lambda k: 100.0 * ph.get(k, 0.0) / tot
-        out.append(f"{r['device']:<8} {n:>6} {n / r['raw_s']:>11.0f} {n / r['step_zero_s']:>10.0f} "
-                   f"{n / r['step_rand_s']:>10.0f} {r['raw_s'] / r['step_rand_s']:>6.2f} {pct('pre'):>5.1f} "
+        moving = r.get("raw_moving_s", float("nan"))
+        out.append(f"{r['device']:<8} {n:>6} {n / r['raw_s']:>11.0f} {n / moving:>10.0f} {n / r['step_zero_s']:>10.0f} "
+                   f"{n / r['step_rand_s']:>10.0f} {r['raw_s'] / r['step_rand_s']:>6.2f} "
+                   f"{moving / r['step_rand_s']:>6.2f} {pct('pre'):>5.1f} "
                    f"{pct('physics'):>6.1f} {pct('post'):>6.1f} {pct('outputs'):>5.1f} "
                    f"{100.0 * r['chain_s'] / tot:>6.2f} {r['gpu_mem_per_env_kb']:>7.1f} "
                    f"{r['host_syncs_per_step']:>5.1f} {r['ppo_samples_s']:>11.0f}")
@@ -190,15 +217,23 @@ def format_table(rows: list[dict]) -> str:
         if "check" in r:
             opt = ("graph" if r["post_graph"] else "") + (" + compile" if r["compiled"] else "")
             out.append(f"{r['device']} {r['envs']}: eager env.step (random actions) {r['envs'] / r['step_rand_eager_s']:.0f}"
-                       f" steps/s; {opt.strip()} vs eager from construction: {r['check']}")
+                       f" steps/s; {opt.strip()} vs {'no graph' if r['post_graph'] else 'eager'} from construction "
+                       f"(deterministic solver): {r['check']}")
     return "\n".join(out)
 
 
-def check_failures(rows: list[dict], tol: float) -> list[str]:
-    """Sizes whose optimised step differs from the eager step beyond ``tol`` (or in any done flag)."""
-    return [f"{r['device']} {r['envs']} envs: max |obs diff| {r['check_obs_diff']:.2e}, "
-            f"{r['check_done_mismatch']} done mismatches" for r in rows
-            if "check" in r and (r["check_obs_diff"] > tol or r["check_done_mismatch"] > 0)]
+def check_failures(rows: list[dict], tol: float | None = None) -> list[str]:
+    """Sizes whose optimised step differs from its reference beyond ``tol`` (default: each row's own
+    ``check_tol``) or in any done flag."""
+    out = []
+    for r in rows:
+        if "check" not in r:
+            continue
+        t = tol if tol is not None else r.get("check_tol", 1e-5)
+        if r["check_obs_diff"] > t or r["check_done_mismatch"] > 0:
+            out.append(f"{r['device']} {r['envs']} envs: max |obs diff| {r['check_obs_diff']:.2e} (allowed {t:.0e}), "
+                       f"{r['check_done_mismatch']} done mismatches")
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -214,11 +249,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", default=None, help="also write the rows as JSON here")
     ap.add_argument("--compile", choices=["auto", "on", "off"], default="auto",
                     help="torch.compile the post-physics step (default auto: on CUDA)")
-    ap.add_argument("--graph", action="store_true", help="capture the post-physics step as a torch CUDA graph")
+    ap.add_argument("--no_graph", action="store_true",
+                    help="run the post-physics step without its torch CUDA graph (captured by default on CUDA)")
     ap.add_argument("--effects", default=None, metavar="FILE",
                     help="also time env.step with this actuator file's effects simulated (e.g. plant_hidden_effects.toml)")
     ap.add_argument("--tol", type=float, default=None,
-                    help="allowed optimised-vs-eager max |obs diff| (default 1e-5; 1e-3 when compiled); beyond it "
+                    help="allowed max |obs diff| of the optimised step against its reference (default 1e-5 for graph vs no "
+                         "graph, 1e-3 for compiled vs eager); beyond it "
                          "the benchmark exits 1")
     args = ap.parse_args(argv)
     if any(n < 1 for n in args.envs) or args.steps < 1:
@@ -227,15 +264,14 @@ def main(argv: list[str] | None = None) -> int:
     for n in args.envs:
         print(f"[bench] {args.task} envs={n} device={args.device} ...", file=sys.stderr, flush=True)
         rows.append(bench_size(args.task, n, args.device, args.steps, args.ppo_iters,
-                               {"auto": "auto", "on": True, "off": False}[args.compile], args.graph,
+                               {"auto": "auto", "on": True, "off": False}[args.compile], not args.no_graph,
                                effects_file=args.effects))
         print(format_table(rows[-1:]), flush=True)  # each size as soon as it is measured
         if args.json:
             with open(args.json, "w") as f:
                 json.dump(rows, f, indent=2)
     print(format_table(rows))
-    tol = args.tol if args.tol is not None else (1e-3 if any(r.get("compiled") for r in rows) else 1e-5)
-    if bad := check_failures(rows, tol):
+    if bad := check_failures(rows, args.tol):
         print("[bench] FAILED: the optimised env.step differs from the eager step: " + "; ".join(bad), file=sys.stderr)
         return 1
     return 0

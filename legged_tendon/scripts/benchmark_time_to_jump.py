@@ -85,11 +85,29 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--apex", type=float, default=0.15, help="apex height gain criterion, m")
     ap.add_argument("--landing", type=float, default=0.95, help="landing success criterion (0-1)")
     ap.add_argument("--compile", action="store_true", help="force torch.compile of the training env's post-physics step (default: on CUDA)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="config override of the training, repeatable: env.<key>=V or train.<key>=V, e.g. "
+                         "env.sim.graph_post_physics=True")
     ap.add_argument("--evaluate", default=None, help="evaluate this existing run folder instead of training")
     ap.add_argument("--json", default=None, help="write the table as JSON here (default <run>/time_to_jump.json)")
     args = ap.parse_args(argv)
     if min(args.num_envs, args.max_iterations, args.save_interval, args.eval_envs) < 1 or args.eval_seconds <= 0:
         ap.error("--num_envs, --max_iterations, --save_interval, --eval_envs must be >= 1, --eval_seconds > 0")
+    from legged_tendon.envs.base.config import ConfigError, resolve
+    from legged_tendon.envs.registry import get_task, task_names
+    from legged_tendon.utils.cli import parse_overrides
+
+    if args.task not in task_names():
+        ap.error(f"--task: unknown task {args.task!r} (registered: {', '.join(task_names())})")
+    try:
+        env_over, train_over = parse_overrides(args.set)
+        if args.compile:
+            env_over["sim.compile_post_physics"] = True
+        train_over["runner.save_interval"] = args.save_interval
+        resolve(get_task(args.task).env_cfg, env_over)  # unknown keys fail here, before anything is built
+        resolve(get_task(args.task).train_cfg, train_over)
+    except (ValueError, ConfigError) as exc:
+        ap.error(f"--set: {exc}" if not str(exc).startswith("--set") else str(exc))
     if args.evaluate:
         run_dir = Path(args.evaluate)
         meta_path = run_dir / "time_to_jump.json"
@@ -102,8 +120,7 @@ def main(argv: list[str] | None = None) -> int:
 
         run_dir = train_task(args.task, device=args.device, num_envs=args.num_envs, seed=args.seed,
                              iterations=args.max_iterations, run_name="ttj", max_time_s=args.max_time_s,
-                             env_overrides={"sim.compile_post_physics": True} if args.compile else {},
-                             train_overrides={"runner.save_interval": args.save_interval},
+                             env_overrides=env_over, train_overrides=train_over,
                              log_root=Path(args.log_root) if args.log_root else None)
         launch = LAUNCH
         meta = {"launch_time": launch, "command": " ".join(sys.argv), "task": args.task, "num_envs": args.num_envs,

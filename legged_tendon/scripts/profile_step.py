@@ -1,7 +1,7 @@
 """Where the time of one env.step goes: CUDA-event split of its phases and a kernel table.
 
     python legged_tendon/scripts/profile_step.py --device cuda:0 --envs 4096 16384
-    python legged_tendon/scripts/profile_step.py --device cuda:0 --envs 4096 --graph --compile off
+    python legged_tendon/scripts/profile_step.py --device cuda:0 --envs 4096 --no_graph --compile off
 
 1. Phase split: CUDA events (perf_counter + synchronisation on the CPU) between the phases that
    ``env.step`` runs (``env.step_phases``: pre-physics, physics graph, post-physics, output copies).
@@ -101,7 +101,7 @@ def kernel_table(env, steps: int) -> tuple[dict[str, float], dict[str, int], lis
     return dict(by_kind), {k: v // steps for k, v in count_kind.items()}, top
 
 
-def profile_size(task: str, n: int, device: str, steps: int, compile_post: bool | str, graph: bool = False) -> dict:
+def profile_size(task: str, n: int, device: str, steps: int, compile_post: bool | str, graph: bool = True) -> dict:
     import torch
 
     from legged_tendon.envs.registry import make_env
@@ -160,7 +160,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=50, help="timed steps (default 50)")
     ap.add_argument("--compile", choices=["auto", "on", "off"], default="auto",
                     help="torch.compile the post-physics step (default auto: on CUDA)")
-    ap.add_argument("--graph", action="store_true", help="capture the post-physics step as a torch CUDA graph")
+    ap.add_argument("--no_graph", action="store_true",
+                    help="run the post-physics step without its torch CUDA graph (captured by default on CUDA)")
     ap.add_argument("--json", default=None, help="also write the results as JSON here")
     args = ap.parse_args(argv)
     if any(n < 1 for n in args.envs) or args.steps < 1:
@@ -168,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for n in args.envs:
         rows.append(profile_size(args.task, n, args.device, args.steps,
-                                 {"auto": "auto", "on": True, "off": False}[args.compile], args.graph))
+                                 {"auto": "auto", "on": True, "off": False}[args.compile], not args.no_graph))
         print(format_report(rows[-1]), flush=True)
         if args.json:
             with open(args.json, "w") as f:

@@ -39,6 +39,11 @@ class SimSettings:
             Off by default: with ls_iterations = 10 a few worlds hit the limit on hard contact steps and the
             solver goes on with the best step found (the world's overflow flag is still set in
             ``solver.mjw_data``); the print carries no world id and floods long runs.
+        deterministic: run-to-run reproducible MuJoCo-Warp stepping on the GPU (contacts sorted, constraint
+            rows in canonical order, invariant atomic reductions; slower). Off by default: the contact slots
+            come from atomic counters, so two identical runs differ by rounding that contact dynamics amplify.
+            Used where two runs must be compared (``scripts/check_step.py``). No effect on the CPU, which is
+            deterministic anyway, or with the other solvers.
     """
 
     control_dt: float = 0.02
@@ -51,6 +56,7 @@ class SimSettings:
     cone: str = "pyramidal"
     integrator: str = "implicitfast"
     warn_linesearch: bool = False
+    deterministic: bool = False
 
     def __post_init__(self) -> None:
         if self.solver not in SOLVERS:
@@ -154,7 +160,8 @@ class RobotWorlds:
         if s.solver == "mujoco":
             solver = solvers.SolverMuJoCo(self.model, solver="newton", integrator=s.integrator, cone=s.cone,
                                           iterations=s.iterations, ls_iterations=s.ls_iterations, njmax=s.njmax,
-                                          nconmax=s.nconmax)
+                                          nconmax=s.nconmax,
+                                          deterministic=wp.DeterministicMode.RUN_TO_RUN if s.deterministic else None)
             mjw = getattr(solver, "mjw_model", None)
             if mjw is not None and not s.warn_linesearch:
                 from mujoco_warp import OverflowType  # the kernels read the mask when they are built (first step)

@@ -131,7 +131,8 @@ class LeggedRobot(BaseObservations, BaseRewards, VecEnv):
         c, s = self.cfg, self.setup
         settings = SimSettings(control_dt=s.control_dt, substeps=s.decimation, solver=c.sim.solver,
                                iterations=c.sim.iterations, ls_iterations=c.sim.ls_iterations,
-                               njmax=c.sim.njmax, nconmax=c.sim.nconmax, cone=c.sim.cone)
+                               njmax=c.sim.njmax, nconmax=c.sim.nconmax, cone=c.sim.cone,
+                               deterministic=bool(c.sim.deterministic))
         ground_mu = c.domain_rand.friction_range[0] if c.domain_rand.randomize_friction else None
         self.worlds = RobotWorlds(s.mjcf_path, self.num_envs, s.default_q, s.base_height, settings, self.wp_device,
                                   tuple(c.asset.foot_bodies), ground_friction=ground_mu)

@@ -110,9 +110,11 @@ class LeggedRobotCfg(BaseConfig):
         use_cuda_graph = True            # capture the physics substeps as a Warp graph (CUDA; CPU with MuJoCo)
         compile_post_physics = "auto"    # torch.compile the post-physics torch work into fused kernels:
                                          # True / False / "auto" (on CUDA devices)
-        graph_post_physics = False       # also capture it as a torch CUDA graph (CUDA). Off: on an H200 the
-                                         # graph path differed from the eager path (scripts/check_step.py)
+        graph_post_physics = True        # also capture it as a torch CUDA graph (CUDA only; checked against
+                                         # the uncaptured step by scripts/check_step.py)
         graph_warp_resets = True         # include the Warp resets (solver, FK, chain) in that graph
+        deterministic = False            # run-to-run reproducible MuJoCo-Warp stepping on CUDA (slower; for
+                                         # comparing two runs, e.g. scripts/check_step.py)
 
 
 class LeggedRobotCfgPPO(BaseConfig):
