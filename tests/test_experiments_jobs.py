@@ -122,6 +122,17 @@ def test_bad_arguments_fail_with_one_line(argv, message, capsys, tmp_path):
     assert not (tmp_path / "logs").exists()
 
 
+def test_resume_on_results_of_another_budget_fails_with_one_line(capsys, tmp_path):
+    (tmp_path / "parts").mkdir()
+    (tmp_path / "parts" / "budget.json").write_text(Budget(iterations=99, num_envs=4, seeds=(1,), device="cpu").to_json())
+    with pytest.raises(SystemExit) as exc:
+        main(["--smoke", "--device", "cpu", "--resume", "--out", str(tmp_path)])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "--resume: " in err[-1] and "iterations: 99 there, 2 now" in err[-1]
+    assert not (tmp_path / "logs").exists()  # nothing trained
+
+
 def test_iterations_from_the_final_checkpoint_name(tmp_path):
     assert iterations_run(tmp_path / "model_0.pt") == 1
     assert iterations_run(tmp_path / "model_299.pt") == 300

@@ -31,8 +31,12 @@ def test_every_policy_fits_the_plant_env(task):
 @pytest.fixture(scope="module")
 def results(tmp_path_factory):
     out = tmp_path_factory.mktemp("exp")
-    b = Budget(iterations=1, num_envs=2, seeds=(1,), eval_envs=2, eval_seconds=1.0, device="cpu")
-    return out, run_experiments(b, out, progress=lambda m: None)
+    return out, run_experiments(_budget(), out, progress=lambda m: None)
+
+
+def _budget(**over) -> Budget:
+    return Budget(**{"iterations": 1, "num_envs": 2, "seeds": (1,), "eval_envs": 2, "eval_seconds": 1.0,
+                     "device": "cpu", **over})
 
 
 def test_every_task_trained_and_evaluated(results):
@@ -85,3 +89,44 @@ def test_every_unit_trained_on_its_own_model(results):
         models[r["task"]] = env_cfg["actuator"]["model"]
         assert r["iterations"] == 1
     assert models["biped_jump"] == "coupled" and models["biped_jump_direct"] == "direct"
+
+
+def _comparable(res: dict) -> dict:
+    return {k: v for k, v in res.items() if k not in ("wall_clock_s", "provenance")}
+
+
+def test_resume_reuses_every_finished_unit(results, monkeypatch):
+    import legged_tendon.studies.experiments as ex
+
+    out, res = results
+    monkeypatch.setattr(ex, "run_unit", lambda *a, **k: pytest.fail("a finished unit ran again"))
+    msgs = []
+    again = ex.run_experiments(_budget(), out, progress=msgs.append, resume=True)
+    assert _comparable(again) == _comparable(json.loads(json.dumps(res)))
+    assert any("3 of 3 units already done" in m for m in msgs)
+
+
+def test_resume_runs_only_the_missing_unit(results, monkeypatch):
+    import legged_tendon.studies.experiments as ex
+    from legged_tendon.studies.jobs import part_path, read_part
+
+    out, res = results
+    path = part_path(out, "biped_jump_static", 1)
+    saved = read_part(path)
+    path.unlink()
+    calls = []
+
+    def fake(task, seed, b, out_, progress):
+        calls.append((task, seed))
+        return saved
+
+    monkeypatch.setattr(ex, "run_unit", fake)
+    again = ex.run_experiments(_budget(), out, progress=lambda m: None, resume=True)
+    assert calls == [("biped_jump_static", 1)] and path.is_file()
+    assert again["runs"] == json.loads(json.dumps(res["runs"]))
+
+
+def test_resume_refuses_results_of_another_budget(results):
+    out, _ = results
+    with pytest.raises(ValueError, match=r"iterations: 1 there, 2 now"):
+        run_experiments(_budget(iterations=2), out, progress=lambda m: None, resume=True)

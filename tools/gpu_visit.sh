@@ -12,7 +12,10 @@
 #   bench     benchmark_env (1024 4096 16384), benchmark_kernels, benchmark_replay
 #   ttj       time to a jumping policy (4096 envs), every 10th checkpoint evaluated
 #   exp       experiments: 3 tasks x 5 seeds, 4096 envs, close the loop (EXP_ARGS adds/overrides arguments)
-# Variables: ROOT (default /root/lt), BENCH_ARGS (e.g. --no_graph), TTJ_S, EXP_ITERS, EXP_JOBS, EXP_CL_ITERS.
+# Variables: ROOT (default /root/lt), BENCH_ARGS (e.g. --no_graph), TTJ_S, EXP_ITERS, EXP_JOBS, EXP_CL_ITERS,
+#   EXP_PARTS (a folder of finished units' parts from an earlier visit's exp.tgz: exp resumes from them).
+# The machine is returned ~30 s after a call ends, and the background phases end with it: follow a
+# 'start' with 'watch' calls back to back, and do the local work after the visit.
 set -u
 ROOT=${ROOT:-/root/lt}; mkdir -p "$ROOT/out"
 export PYTHONUNBUFFERED=1
@@ -60,9 +63,10 @@ p_ttj() {
     --json "$ROOT/out/time_to_jump.json"; echo "ttj rc=$?"
 }
 p_exp() {
+  if [ -n "${EXP_PARTS:-}" ]; then mkdir -p "$ROOT/exp/parts" && cp "$EXP_PARTS"/* "$ROOT/exp/parts/"; fi
   python legged_tendon/scripts/experiments.py --device cuda:0 --num_envs 4096 --seeds 1 2 3 4 5 \
     --iterations ${EXP_ITERS:-200} --jobs ${EXP_JOBS:-5} --eval_envs 64 --eval_seconds 10 --close_loop \
-    --close_loop_iterations ${EXP_CL_ITERS:-150} --out "$ROOT/exp" ${EXP_ARGS:-$(graph_set | sed 's/env\.//')}
+    --close_loop_iterations ${EXP_CL_ITERS:-150} --out "$ROOT/exp" --resume ${EXP_ARGS:-$(graph_set | sed 's/env\.//')}
   echo "exp rc=$?"
 }
 p_wait_bg() {  # wait for the phases started with start_bg (e.g. before timing anything)
@@ -73,7 +77,9 @@ pack() {
   tar czf "$OUT/out.tgz" -C "$ROOT" out 2>/dev/null
   cat "$ROOT"/visit*.log 2>/dev/null | gzip -c > "$OUT/visit_log.gz"
   [ -d "$ROOT/ttj" ] && tar czf "$OUT/ttj.tgz" --exclude='*.pt' -C "$ROOT" ttj
-  [ -d "$ROOT/exp" ] && tar czf "$OUT/exp.tgz" --exclude='*.pt' -C "$ROOT" exp
+  # results, finished units' parts (carry them back with EXP_PARTS to resume), logs; no checkpoints or exports
+  [ -d "$ROOT/exp" ] && (cd "$ROOT" && find exp \( -name '*.pt' -o -name '*.onnx' -o -name '*.usd*' -o -name '*.npz' \
+    -o -name '*.mp4' \) -prune -o -type f -size -8M -print | tar czf "$OUT/exp.tgz" -T -)
   ls -la "$OUT"
 }
 alive() { for f in "$ROOT"/visit.pid "$ROOT"/bg_*.pid; do [ -f "$f" ] && kill -0 "$(cat "$f")" 2>/dev/null && return 0; done; return 1; }

@@ -11,6 +11,8 @@ Markdown report (docs/results.md for a full run). ``--close_loop`` adds rl.close
 biped_jump policy (identify the plant with the workbench, retrain on the identified model, gap
 before/after). ``--jobs N`` runs N (task, seed) units at once, each in its own process (same
 results); ``--max_time_s`` stops each training after the iteration that passes that many seconds.
+Each finished unit's result is kept in <out>/parts/ at once; ``--resume`` (same arguments, same --out)
+skips the units found there and runs the rest, e.g. after an interruption.
 Every argument error (a bad value, a --set key or reward name the task does not have, an --out or --report
 path that cannot be written) is one line on stderr and exit status 2, before anything is trained.
 """
@@ -115,10 +117,12 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:  # --out not writable & co.
         ap.error(f"--out: {exc.filename}: {exc.strerror or exc}" if exc.filename is not None else f"--out: {exc}")
     try:
-        results = run_experiments(b, out, progress=progress, jobs=args.jobs)
+        results = run_experiments(b, out, progress=progress, jobs=args.jobs, resume=args.resume)
     except UnitFailed as exc:
         print(exc, file=sys.stderr)
         return 1
+    except ValueError as exc:  # --resume on results of another budget
+        ap.error(str(exc))
     except (ConfigError, CheckpointError) as exc:
         ap.error(str(exc))
     hw = torch.cuda.get_device_name(0) if device.startswith("cuda") else f"{platform.processor() or 'CPU'} ({os.cpu_count()} cores)"

@@ -24,31 +24,39 @@ from pathlib import Path
 from legged_tendon.rl.figures import compare_figure
 from legged_tendon.rl.runs import write_json_atomic
 from legged_tendon.studies.budget import LABELS, TASKS, Budget, merge_units, units
-from legged_tendon.studies.jobs import run_parallel
+from legged_tendon.studies.jobs import finished_units, part_path, read_part, run_parallel, write_budget, write_part
 from legged_tendon.studies.units import run_unit
 from legged_tendon.utils.eta import Eta
 from legged_tendon.utils.provenance import provenance
 
 
-def run_experiments(b: Budget, out: Path, progress=print, jobs: int = 1) -> dict:
+def run_experiments(b: Budget, out: Path, progress=print, jobs: int = 1, resume: bool = False) -> dict:
     """Train, evaluate on model and plant, write ``out``/results.json and figures; returns the results.
 
     ``jobs`` > 1 runs that many units at once in worker processes (``studies.jobs.run_parallel``); the results are the
-    same dict as with ``jobs=1``. Needs all three TASKS (the figures compare them)."""
+    same dict as with ``jobs=1``. Every finished unit leaves its result in ``out``/parts/ at once; ``resume``
+    reuses those of an earlier run with the same budget (ValueError if it differs) and runs only the units
+    that have none. Needs all three TASKS (the figures compare them)."""
     if jobs < 1:
         raise ValueError(f"jobs must be >= 1, got {jobs}")
     if len(set(b.seeds)) != len(b.seeds):
         raise ValueError(f"seeds must be distinct, got {list(b.seeds)}")
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
+    done = finished_units(b, out) if resume else []
+    todo = [u for u in units(b) if u not in done]
+    if done:
+        progress(f"[experiments] resuming: {len(done)} of {len(done) + len(todo)} units already done "
+                 f"(results in {out / 'parts'}), {len(todo)} to run")
+    write_budget(out, b)
     if jobs == 1:
-        todo = list(units(b))
-        eta, parts = Eta(len(todo)), []
+        eta = Eta(len(todo)) if todo else None
         for task, seed in todo:
-            parts.append(run_unit(task, seed, b, out, progress))
+            write_part(part_path(out, task, seed), run_unit(task, seed, b, out, progress))
             progress(f"[experiments] {task} seed {seed} finished: {eta.step()}")
-    else:
-        parts = run_parallel(b, out, jobs, progress)
+    elif todo:
+        run_parallel(b, out, jobs, progress, only=todo)
+    parts = [read_part(part_path(out, task, seed)) for task, seed in units(b)]
     results, rollouts = merge_units(b, parts)
     results["wall_clock_s"] = time.time() - t0
     results["provenance"] = provenance(device=b.device)
@@ -87,6 +95,9 @@ def main_args(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="env config override of every training and evaluation (repeatable), e.g. "
                          "--set sim.compile_post_physics=True")
+    ap.add_argument("--resume", action="store_true",
+                    help="reuse the results of the units an earlier run with the same budget finished in --out "
+                         "(<out>/parts/) and run only the others")
     ap.add_argument("--jobs", type=int, default=1,
                     help="(task, seed) units run at once, each in its own process (default 1: one after another)")
     ap.add_argument("--max_time_s", type=float, default=None,

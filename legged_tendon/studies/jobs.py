@@ -30,6 +30,39 @@ def part_path(out: Path, task: str, seed: int, suffix: str = ".pkl") -> Path:
     return out / "parts" / f"{task}_s{seed}{suffix}"
 
 
+def budget_path(out: Path) -> Path:
+    """<out>/parts/budget.json: the budget the parts in <out>/parts/ were made with."""
+    return out / "parts" / "budget.json"
+
+
+def write_budget(out: Path, b: Budget) -> Path:
+    """Record the budget of the parts that will be written to <out>/parts/ (temp file + rename)."""
+    path = budget_path(out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(b.to_json())
+    os.replace(tmp, path)
+    return path
+
+
+def finished_units(b: Budget, out: Path) -> list[tuple[str, int]]:
+    """The (task, seed) units of ``b`` whose results are already in <out>/parts/ (what ``--resume`` skips).
+
+    ValueError if those parts were made with another budget (naming the settings that differ): results of
+    different budgets are never merged."""
+    path = budget_path(out)
+    if not path.is_file():
+        return []
+    import json
+
+    old, new = json.loads(path.read_text()), json.loads(b.to_json())
+    differ = sorted(k for k in set(old) | set(new) if k != "seeds" and old.get(k) != new.get(k))
+    if differ:
+        raise ValueError(f"--resume: the results in {path.parent} were made with another budget "
+                         f"({', '.join(f'{k}: {old.get(k)!r} there, {new.get(k)!r} now' for k in differ)})")
+    return [(t, s) for t, s in units(b) if s in old.get("seeds", []) and part_path(out, t, s).is_file()]
+
+
 def write_part(path: Path, unit: UnitResult) -> Path:
     """Pickle a unit's result through a temp file + rename (the parent never reads half a file)."""
     path.parent.mkdir(parents=True, exist_ok=True)
