@@ -45,8 +45,10 @@ def test_benchmark_kernels_cpu(capsys):
 def test_benchmark_replay_cpu(capsys):
     assert benchmark_replay.main(["--device", "cpu", "--samples", "150", "--candidates", "2", "--repeats", "1"]) == 0
     text = capsys.readouterr().out
-    for method in ("numpy_ref", "sysid_replay", "warp_chain (eager)", "newton (k=20)"):
+    for method in ("numpy_ref", "sysid_replay", "warp_chain (eager)", "warp_windows (W=6)", "newton (k=20)"):
         assert method in text, method
+    rows = [ln.split() for ln in text.splitlines() if ln.startswith("warp_windows")]
+    assert len(rows) == 2 and float(rows[0][-1]) < 1e-3  # the windowed replay agrees with numpy_ref
 
 
 def test_benchmark_replay_rejects_short_logs(capsys):

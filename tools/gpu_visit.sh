@@ -9,7 +9,8 @@
 #             compiled 4096), compiled vs eager, all from construction; writes out/graph_ok when the graph
 #             checks pass (else ttj and exp train without the post-physics graph)
 #   profile   CUDA-event phase split + kernel table at 4096 and 16384 envs (compiled; graph + eager torch)
-#   bench     benchmark_env (1024 4096 16384), benchmark_kernels, benchmark_replay
+#   bench     benchmark_env (1024 4096 16384); with BENCH_ALL=1 also benchmark_kernels and benchmark_replay
+#             (default sizes, and 2000 samples x 256 candidates for the windowed replay against the CPU)
 #   ttj       time to a jumping policy (4096 envs), every 10th checkpoint evaluated
 #   exp       experiments: 3 tasks x 5 seeds, 4096 envs, close the loop (EXP_ARGS adds/overrides arguments)
 # Variables: ROOT (default /root/lt), BENCH_ARGS (e.g. --no_graph), TTJ_S, EXP_ITERS, EXP_JOBS, EXP_CL_ITERS,
@@ -56,6 +57,8 @@ p_bench() {
   [ "${BENCH_ALL:-0}" = 1 ] || return 0
   timeout 60 python legged_tendon/scripts/benchmark_kernels.py --device cuda:0 --envs 4096 16384; echo "kernels rc=$?"
   timeout 120 python legged_tendon/scripts/benchmark_replay.py --device cuda:0; echo "replay rc=$?"
+  timeout 240 python legged_tendon/scripts/benchmark_replay.py --device cuda:0 --samples 2000 --candidates 256 \
+    --skip newton; echo "replay (2000 x 256) rc=$?"
 }
 p_ttj() {
   python legged_tendon/scripts/benchmark_time_to_jump.py --device cuda:0 --num_envs 4096 --max_time_s ${TTJ_S:-100} \

@@ -12,6 +12,11 @@ strength 0.9; or ``--log``) is replayed for C candidates by four methods, all in
                    per stage): C candidate parameter sets of a coulomb_viscous effect at the left knee
     warp_chain     the Warp backend (``actuator.warp_chain.WarpChain``) with the candidates as envs, one launch per sample,
                    measured motor positions (m_meas path); "eager" launches and a captured "graph"
+    warp_windows   the Warp backend batched over windows (``sysid.warp_replay.WindowedReplay``): the T samples
+                   cut into windows of --window samples, each started --burn_in samples early, all
+                   windows x candidates as envs of one chain (window + burn_in launches, graph-captured
+                   on CUDA); once varying the motor strength (agree: against numpy_ref) and once the
+                   same coulomb_viscous@knee candidates as sysid_replay (agree: against one window)
     newton         whole-robot k-step multiple shooting in Newton (``sysid.NewtonBackend``): C x W
                    worlds (W windows of k samples), chain + physics
 
@@ -131,18 +136,59 @@ class WarpReplay:
 
 
 def sysid_replay_fn(log, params, C: int, rng: np.random.Generator) -> Callable[[], dict]:
-    from legged_tendon.actuator.effects import EffectInstance, get_effect
     from legged_tendon.sysid.data import prepare
     from legged_tendon.sysid.model import Model
 
     data = prepare(log, params)
-    eff = get_effect("coulomb_viscous")
-    inst = EffectInstance(eff, log.joint_names.index("left_knee_pitch"), eff.null())
-    thetas = np.tile(eff.null(), (C, 1))  # every parameter at its null (v_c: the sign-smoothing velocity) ...
-    thetas[:, 0] = rng.uniform(0.0, 3.0, C)  # ... then random F_c (N*m) and b (N*m*s/rad)
-    thetas[:, 1] = rng.uniform(0.0, 1.0, C)
+    inst, thetas = knee_friction_candidates(log, C, rng)
     model = Model(data)
     return lambda: model.predict_all([inst], [thetas], C)
+
+
+def knee_friction_candidates(log, C: int, rng: np.random.Generator) -> tuple[Any, np.ndarray]:
+    """The effect instance and (C, P) parameters sysid_replay varies: coulomb_viscous at the left knee,
+    random F_c (N*m) and b (N*m*s/rad), v_c at its null."""
+    from legged_tendon.actuator.effects import EffectInstance, get_effect
+
+    eff = get_effect("coulomb_viscous")
+    inst = EffectInstance(eff, log.joint_names.index("left_knee_pitch"), eff.null())
+    thetas = np.tile(eff.null(), (C, 1))
+    thetas[:, 0] = rng.uniform(0.0, 3.0, C)
+    thetas[:, 1] = rng.uniform(0.0, 1.0, C)
+    return inst, thetas
+
+
+def windows_rows(spec, log, x: ChainInputs, C: int, strengths: np.ndarray, ref: np.ndarray | None, device: str,
+                 args, report) -> None:
+    """The warp_windows rows: motor strength (agree: numpy_ref) and knee friction (agree: one window)."""
+    from legged_tendon.sysid.warp_replay import ReplayInputs, WindowedReplay
+
+    inp = ReplayInputs(x.q, x.qd, x.target, x.m_pos, np.asarray(log["tau_m"], dtype=np.float64))
+    dt = 1.0 / RATE_HZ
+    rep = WindowedReplay(spec, inp, C, args.window, args.burn_in, device=device, dt=dt)
+    rep.set_candidates(strength=np.repeat(strengths[:, None], spec.D, axis=1))
+    s, out = timed(rep, device, args.repeats)
+    agree = f"{np.max(np.abs(out - ref)):.2e}" if ref is not None else "-"
+    report(f"warp_windows (W={rep.W})", device, "motor strength", C * x.T, s, agree)
+    s_dev, _ = timed(rep.run, device, args.repeats)  # without the host copy of the (T, C, D) result
+    report("  device only", device, "motor strength", C * x.T, s_dev, "-")
+    inst, thetas = knee_friction_candidates(log, C, np.random.default_rng(0))
+    fspec = spec.with_effects([inst])
+
+    def friction_replay(window: int, burn: int) -> WindowedReplay:
+        r = WindowedReplay(fspec, inp, C, window, burn, device=device, dt=dt)
+        th = np.zeros((C,) + tuple(r.chain.theta.shape[1:]))
+        th[:, 0, : thetas.shape[1]] = thetas
+        r.set_candidates(theta=th)
+        return r
+
+    win, whole = friction_replay(args.window, args.burn_in), friction_replay(x.T, 0)
+    s_fric, _ = timed(win.run, device, args.repeats)
+    agree = f"{np.max(np.abs(win() - whole())):.2e} *"
+    report(f"warp_windows (W={win.W})", device, "coulomb_viscous@knee", C * x.T, s_fric, agree)
+    print(f"# warp_windows: {rep.W} windows x {C} candidates = {rep.W * C} envs, {rep.steps} launches per replay "
+          f"(window {args.window} + burn-in {args.burn_in} samples); 'device only' and the coulomb_viscous row "
+          f"leave the result on the device; * agree against the same replay in one window")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -154,14 +200,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--samples", type=int, default=500, help="log samples T (50 Hz)")
     ap.add_argument("--candidates", type=int, default=8, help="candidate parameter sets C")
     ap.add_argument("--k", type=int, default=20, help="samples per shooting window (newton)")
+    ap.add_argument("--window", type=int, default=25, help="samples per window (warp_windows)")
+    ap.add_argument("--burn_in", type=int, default=5, help="samples each window runs before its own (warp_windows)")
     ap.add_argument("--repeats", type=int, default=3, help="timed calls per method (median reported)")
     ap.add_argument("--log", default=None, help="replay this rollout log instead of recording one")
     ap.add_argument("--skip", default="", help="comma-separated methods to skip (numpy_ref, sysid_replay, "
-                    "warp_chain, newton)")
+                    "warp_chain, warp_windows, newton)")
     args = ap.parse_args(argv)
-    if args.samples < 150 or args.candidates < 1 or args.k < 1 or args.repeats < 1:
+    if args.samples < 150 or args.candidates < 1 or args.k < 1 or args.repeats < 1 or args.window < 1 or args.burn_in < 0:
         ap.error("--samples must be >= 150 (3 s at 50 Hz: the fit needs a training and a held-out split); "
-                 "--candidates, --k and --repeats >= 1")
+                 "--candidates, --k, --repeats and --window >= 1, --burn_in >= 0")
     skip = {s.strip() for s in args.skip.split(",") if s.strip()}
     wp.init()
     try:
@@ -215,6 +263,8 @@ def main(argv: list[str] | None = None) -> int:
             s, out = timed(rep, dev.alias, args.repeats)
             agree = f"{np.max(np.abs(out - ref)):.2e}" if ref is not None else "-"
             report(f"warp_chain ({mode})", dev.alias, "motor strength", C * T, s, agree)
+    if "warp_windows" not in skip:
+        windows_rows(spec, log, x, C, strengths, ref, dev.alias, args, report)
     if "newton" not in skip:
         from legged_tendon.sysid.compare import compare_prediction
 
