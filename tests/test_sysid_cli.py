@@ -145,6 +145,30 @@ def test_malformed_file_is_rejected(tmp_path, log_path, capsys):
     assert rc == 2 and "tau_cmd" in err
 
 
+def test_a_log_without_excitation_is_one_line(tmp_path, log_path, capsys):
+    from legged_tendon.measurements import write_log
+
+    log = read_log(log_path)
+    still = log.with_channels({k: np.repeat(v[:1], log.num_samples, axis=0) for k, v in log.channels.items()
+                               if k != "time"})
+    path = write_log(still, tmp_path / "still.npz")
+    rc, _, err = _run(["identify", "--log", str(path)], capsys)
+    lines = [ln for ln in err.strip().splitlines() if not ln.startswith("warning")]
+    assert rc == 2 and len(lines) == 1 and "nothing to identify" in lines[0] and "Traceback" not in err
+
+
+def test_a_gap_in_time_is_a_warning(tmp_path, log_path, capsys):
+    from legged_tendon.measurements import write_log
+
+    log = read_log(log_path)
+    t = log.time.copy()
+    t[1200:] += 0.5
+    path = write_log(log.with_channels({"time": t}), tmp_path / "gap.npz")
+    rc, out, err = _run(["compare", "--log", str(path)], capsys)
+    assert rc == 0 and "fit%" in out
+    assert "warning: " in err and "1 gap(s) in time (longest 0.502 s" in err and "left out of the fit" in err
+
+
 def test_usage_errors_exit_2(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["compare"])

@@ -107,6 +107,23 @@ def test_ranking_by_held_out_cost_puts_the_truth_first(log, cache, device):
     assert "strength=0.9" in scores.format_text().splitlines()[1]
 
 
+def test_predictions_after_a_gap_inside_their_window_are_dropped(log, cache, device):
+    t = log.time.copy()
+    t[65:] += 1.0  # a logger pause inside the window that starts at sample 60
+    res = NewtonBackend([{"strength": TRUE_STRENGTH}], ShootingConfig(k=K, device=device), engine_cache=cache).result(
+        log.with_channels({"time": t}))
+    h = res.horizon
+    assert h[61:65].tolist() == [1, 2, 3, 4] and not h[65:71].any()  # the window after the gap: out
+    assert h[71:81].tolist() == list(range(1, 11))  # the next window starts after the gap: kept
+    assert np.array_equal(h[:61], result_horizon(log, cache, device)[:61])
+    assert not (res.splits["train"][65:71] | res.splits["held"][65:71]).any()
+
+
+def result_horizon(log, cache, device) -> np.ndarray:
+    return NewtonBackend([{"strength": TRUE_STRENGTH}], ShootingConfig(k=K, device=device), engine_cache=cache).result(
+        log).horizon
+
+
 def test_windows_restart_from_the_measured_state(log, result):
     starts = result.window_starts
     np.testing.assert_array_equal(starts, np.arange(0, 149, K))

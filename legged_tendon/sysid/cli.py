@@ -180,7 +180,10 @@ def _model(args):
     log = read_replay_log(args.log, args.topic_map)
     params = load_params(args.robot, args.params)
     base = effects_from_params(params, log.joint_names)
-    return log, params, ActuatorBackend(params, base, _replay_config(args)).model(log, source=args.log)
+    model = ActuatorBackend(params, base, _replay_config(args)).model(log, source=args.log)
+    for w in model.data.warnings:  # units that look wrong, gaps in time: said once, before any result
+        _progress(f"warning: {w}")
+    return log, params, model
 
 
 def cmd_generate(args) -> int:
@@ -266,8 +269,6 @@ def _loop(args):
     from legged_tendon.sysid.workflow import run_loop
 
     log, params, model = _model(args)
-    for w in model.data.warnings:
-        _progress(f"warning: {w}")
     res = run_loop(model, strategy=args.strategy, max_rounds=args.max_effects, alpha=args.alpha, progress=_progress)
     return log, params, res
 
@@ -289,8 +290,6 @@ def cmd_analyse(args) -> int:
     if not 0 < args.min_share < 1:
         return _err(f"--min-share must be in (0, 1), got {args.min_share}")
     _, _, model = _model(args)
-    for w in model.data.warnings:
-        _progress(f"warning: {w}")
     print(analyse(model, min_share=args.min_share).format_text(args.top))
     return 0
 

@@ -18,6 +18,10 @@
   logged velocity is kept), and the replay clips with the logged bound (the controller's own): the interval
   [tau_m_bound_lo, tau_m_bound], or [-tau_m_bound, tau_m_bound] for a log without the lower end.
   Samples flagged in ``x_replay_invalid`` (the first one, resets) are left out.
+* **Gaps.** Around every gap in time (a step over 1.5 sample periods: dropped samples, a logger pause;
+  ``measurements.gaps``) the samples from half the velocity filter's window before it to ``gap_settle_s``
+  after it are not valid: the replay runs across the gap as if it were contiguous, so the chain's memory and
+  the velocity filter need that long to be right again. ``ReplayData.warnings`` says how many were left out.
 * **Unit plausibility.** A joint or motor angle that looks like degrees, or a torque off by a gear
   ratio, gives a warning in ``ReplayData.warnings`` (the command line prints them).
 """
@@ -40,6 +44,7 @@ from legged_tendon.actuator.numpy_chain import (
 from legged_tendon.assets.actuator_params import ActuatorParams
 from legged_tendon.kernels.transmission_ref import joint_to_motor_pos
 from legged_tendon.measurements import CTRL_Q, CTRL_QD, REPLAY_INVALID, Log, LogError, validate_log
+from legged_tendon.measurements.gaps import describe_gaps, gap_starts
 from legged_tendon.sysid.metrics import robust_sigma
 from legged_tendon.sysid.phases import phase_labels
 
@@ -63,6 +68,8 @@ class ReplayConfig:
         block_s: block length of the split, s.
         sg_window_s: Savitzky-Golay window for the offline velocity, s.
         channels: output channels to use when present (subset of tau_m, tau_j, enc_err).
+        gap_settle_s: samples this long after a gap in time (and half the velocity filter's window before
+            it) are left out of the fit, s.
         encoder_torque: which logged sample's torque stretches the tendon in an encoder reading: "same"
             (default: encoders and torque sensed together, and simulator logs taken every few physics
             steps) or "previous" (a log at the simulator's own physics step).
@@ -77,6 +84,7 @@ class ReplayConfig:
     sg_window_s: float = 0.02
     channels: tuple[str, ...] = OUTPUTS
     encoder_torque: str = "same"
+    gap_settle_s: float = 0.1
 
     def __post_init__(self) -> None:
         if self.encoder_torque not in ENCODER_TORQUE:
@@ -91,6 +99,8 @@ class ReplayConfig:
             raise ValueError(f"holdout_fraction: expected 0 < f <= 0.5, got {self.holdout_fraction}")
         if not self.block_s > 0:
             raise ValueError(f"block_s: expected > 0 s, got {self.block_s}")
+        if not 0 <= self.gap_settle_s < 10.0:
+            raise ValueError(f"gap_settle_s: expected 0 <= settle < 10 s, got {self.gap_settle_s}")
         bad = [c for c in self.channels if c not in OUTPUTS]
         if bad or not self.channels:
             raise ValueError(f"channels: expected a non-empty subset of {OUTPUTS}, got {self.channels}")
@@ -240,6 +250,16 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
         valid[T - n:] = False
     if REPLAY_INVALID in log:
         valid &= log[REPLAY_INVALID][:, 0] < 0.5
+    gaps = gap_starts(log.time, log.rate_hz)
+    if gaps.size:
+        before = int(np.ceil(0.5 * config.sg_window_s / dt)) if config.velocity == "offline" else 0
+        after = int(np.ceil(config.gap_settle_s / dt))
+        cut = np.zeros(T, dtype=bool)
+        for i in gaps:
+            cut[max(0, i - before): i + after] = True
+        warnings.append(f"{src}: {describe_gaps(log.time, gaps)}: {int((cut & valid).sum())} samples around them "
+                        f"left out of the fit (the replay runs across a gap as if the log were contiguous)")
+        valid &= ~cut
     t = log.time - log.time[0]
     period = max(2, round(1.0 / config.holdout_fraction))
     block = np.floor(t / config.block_s).astype(np.int64)

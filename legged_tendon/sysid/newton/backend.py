@@ -43,6 +43,7 @@ from legged_tendon.envs.base.config import resolve
 from legged_tendon.envs.base.setup import RobotSetup
 from legged_tendon.envs.registry import get_task
 from legged_tendon.measurements import Log, LogError, validate_log
+from legged_tendon.measurements.gaps import gaps_before
 from legged_tendon.sim.world import SimSettings
 from legged_tendon.sysid.compare import compare_prediction
 from legged_tendon.sysid.newton.candidates import CandidateScores, candidate_spec, normalise_candidate, world_params
@@ -233,9 +234,10 @@ class NewtonBackend:
         starts = np.arange(0, T - 1, k)
         W = starts.size
         horizon = np.zeros(T, dtype=np.int64)
+        gap_count = gaps_before(log.time, log.rate_hz)  # a prediction after a gap in its own window is dropped
         for s in starts:
             h = np.arange(1, min(k, T - 1 - s) + 1)
-            horizon[s + h] = h
+            horizon[s + h] = np.where(gap_count[s + h] == gap_count[s], h, 0)
         train, held = block_split(log.time, horizon >= 1, cfg.block_s, cfg.holdout_fraction)
         if train.sum() < 10 or held.sum() < 10:
             raise LogError(f"{src}: log of {log.duration:.3g} s is too short for a training and a held-out split "
