@@ -219,7 +219,7 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
             config = replace(config, velocity="logged")
     elif config.velocity is None:
         config = replace(config, velocity="offline")
-    warnings = unit_warnings(log, params, raw)
+    warnings = unit_warnings(log, params, raw, src)
     tau_m_raw = log["tau_m"] if "tau_m" in log else np.clip(raw["tau_cmd"], -params.peak_torque.max(),
                                                              params.peak_torque.max())
     tau_prev = np.vstack([tau_m_raw[:1], tau_m_raw[:-1]])
@@ -280,10 +280,22 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
 DEG = 180.0 / np.pi
 
 
-def unit_warnings(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray]) -> list[str]:
-    """One sentence per channel whose numbers do not fit SI units or the robot's transmission."""
+def _joints(log: Log, items: list[tuple[int, float]]) -> str:
+    names = [log.joint_names[j] for j, _ in items]
+    return names[0] if len(names) == 1 else f"{len(names)} joints ({', '.join(names)})"
+
+
+def _span(items: list[tuple[int, float]]) -> str:
+    v = [x for _, x in items]
+    lo, hi = min(v), max(v)
+    return f"{lo:.3g}" if f"{lo:.3g}" == f"{hi:.3g}" else f"{lo:.3g} to {hi:.3g}"
+
+
+def unit_warnings(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray], src: str | None = None) -> list[str]:
+    """One sentence per channel whose numbers do not fit SI units, the sign conventions or the robot's
+    transmission (``src`` starts each: the file, else the log's source)."""
     out = []
-    src = str(log.meta.get("source", "log"))
+    src = src or str(log.meta.get("source", "log"))
     q = raw["q"]
     if np.nanmax(np.abs(q)) > 2.5 * np.pi:
         out.append(f"{src}: joint angles reach {np.nanmax(np.abs(q)):.3g} 'rad': logged in degrees? (the schema is rad)")
@@ -302,6 +314,32 @@ def unit_warnings(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray]) 
             elif abs(slope - 1.0) > 0.3 and np.std(y) > 1e-3:
                 out.append(f"{src}: m_pos of {log.joint_names[j]} is {slope:.3g} x A^T q (1 expected): another gear "
                            "ratio or coupling than the parameter file's, or a motor-side encoder offset drift?")
+    if "tau_m" in log:  # the applied torque follows the (clipped) command: a sign or unit slip shows as its slope
+        cmd = np.clip(raw["tau_cmd"], -np.tile(params.peak_torque, L), np.tile(params.peak_torque, L))
+        tm = log["tau_m"]
+        flipped, scaled = [], []
+        for j in range(D):
+            x, y = cmd[:, j] - cmd[:, j].mean(), tm[:, j] - tm[:, j].mean()
+            if np.std(x) > 1e-3 and np.std(y) > 1e-3:
+                slope = float(x @ y / (x @ x))
+                if slope < -0.5:
+                    flipped.append((j, slope))
+                elif slope > 20.0 or 0.0 < slope < 0.05:
+                    scaled.append((j, slope))
+        if flipped:
+            out.append(f"{src}: tau_m of {_joints(log, flipped)} is {_span(flipped)} x the commanded torque (about 1 "
+                       "expected): sign convention flipped for this motor?")
+        if scaled:
+            out.append(f"{src}: tau_m of {_joints(log, scaled)} is {_span(scaled)} x the commanded torque (about 1 "
+                       "expected): another unit (mN*m, A of current) or scale than N*m?")
+    # a constant offset between the motor encoders and A^T q: checked on the rigid columns (no tendon stretch
+    # in their reading), where anything beyond the encoders' noise is a zero that was never calibrated
+    rigid_cols = np.flatnonzero(workbench_spec(params, log.joint_names, "stretch").compliance(params.K) == 0.0)
+    offset = np.median(m - rigid, axis=0)
+    off = [(int(j), float(offset[j])) for j in rigid_cols if abs(offset[j]) > 0.05]
+    if off:
+        out.append(f"{src}: m_pos of {_joints(log, off)} is offset from A^T q by {_span(off)} rad (median, on joints "
+                   "without tendon stretch): motor-encoder zero not calibrated against the joint encoders?")
     if "tau_m" in log and "tau_j" in log:
         tm, tj = log["tau_m"], log["tau_j"]
         pred = np.einsum("ij,tlj->tli", A, tm.reshape(-1, L, params.joints_per_leg)).reshape(tm.shape)

@@ -33,8 +33,10 @@ class Problem:
         self.sizes = [len(inst.effect.params) for inst in self.free]
         self.null = np.concatenate([inst.effect.null() for inst in self.free])
         self.scale = np.concatenate([inst.effect.scales() for inst in self.free])
-        self.lo = (np.concatenate([inst.effect.lower() for inst in self.free]) - self.null) / self.scale
-        self.hi = (np.concatenate([inst.effect.upper() for inst in self.free]) - self.null) / self.scale
+        self.theta_lo = np.concatenate([inst.effect.lower() for inst in self.free])
+        self.theta_hi = np.concatenate([inst.effect.upper() for inst in self.free])
+        self.lo = (self.theta_lo - self.null) / self.scale
+        self.hi = (self.theta_hi - self.null) / self.scale
         self.x0 = self.to_x(np.concatenate([inst.theta for inst in self.free]))
         self.names = [f"{inst.label(base.data.joint_names)}.{p.name}" for inst in self.free for p in inst.effect.params]
         self.units = [p.unit for inst in self.free for p in inst.effect.params]
@@ -63,7 +65,9 @@ class Problem:
         return idx, embed
 
     def to_theta(self, x: np.ndarray) -> np.ndarray:
-        return self.null + np.asarray(x) * self.scale
+        """Physical parameters of scaled ones; clipped to the bounds, which the round trip through the scaling
+        can miss by a rounding error (a grid point at a bound must stay a valid parameter)."""
+        return np.clip(self.null + np.asarray(x) * self.scale, self.theta_lo, self.theta_hi)
 
     def to_x(self, theta: np.ndarray) -> np.ndarray:
         return (np.asarray(theta, dtype=np.float64) - self.null) / self.scale
