@@ -37,7 +37,7 @@ CASES = {
     "sensor_offset_scale": "left_ankle_pitch", "tendon_stiffness": "right_ankle_pitch",
     "tendon_slack": "left_knee_pitch", "backlash": "right_hip_yaw",
     "cogging": "right_knee_pitch", "thermal_derating": "left_hip_pitch", "joint_spring": "right_hip_roll",
-    "joint_encoder_scale": "left_hip_yaw",
+    "joint_encoder_scale": "left_hip_yaw", "encoder_offset": "right_hip_pitch",
 }
 
 

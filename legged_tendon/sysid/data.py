@@ -339,7 +339,8 @@ def unit_warnings(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray], 
     off = [(int(j), float(offset[j])) for j in rigid_cols if abs(offset[j]) > 0.05]
     if off:
         out.append(f"{src}: m_pos of {_joints(log, off)} is offset from A^T q by {_span(off)} rad (median, on joints "
-                   "without tendon stretch): motor-encoder zero not calibrated against the joint encoders?")
+                   "without tendon stretch): motor-encoder zero not calibrated against the joint encoders? (the "
+                   "encoder_offset effect fits it)")
     if "tau_m" in log and "tau_j" in log:
         tm, tj = log["tau_m"], log["tau_j"]
         pred = np.einsum("ij,tlj->tli", A, tm.reshape(-1, L, params.joints_per_leg)).reshape(tm.shape)

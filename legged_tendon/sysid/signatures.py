@@ -365,3 +365,17 @@ def _joint_encoder_scale(view: ResidualView, joint: int) -> Evidence | None:
             f"angle in the ratio of the transmission: a joint-encoder scale error of {s:+.3g}")
     return Evidence("scale error (1)", s, text,
                     {"kind": "bars", "labels": names, "y": np.array(slopes), "ylabel": "slope / A entry (rad/rad)"})
+
+
+@register_signature("encoder_offset")
+def _encoder_offset(view: ResidualView, joint: int) -> Evidence | None:
+    if not view.has("enc_err"):
+        return None
+    r = view.r("enc_err", joint)
+    mean = float(np.mean(r))
+    share = mean**2 / max(float(np.mean(r * r)), 1e-300)
+    t = np.flatnonzero(view.mask) * view.inputs.dt
+    text = (f"the encoder residual of motor {view.inputs.joint_names[joint]} is a constant {mean:+.3g} rad ({100 * share:.0f} % "
+            "of its mean square), whatever the motion or the torque: a zero offset of the motor encoder")
+    return Evidence("mean encoder residual (rad)", mean, text,
+                    {"kind": "binned", **binned(t, r), "xlabel": "time (s)", "ylabel": "mean encoder residual (rad)"})

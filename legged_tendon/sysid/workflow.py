@@ -329,6 +329,12 @@ def _variants(a: list, b: list) -> bool:
     return ja == jb and sa == sb and set(a[0].effect.channels) == set(b[0].effect.channels)
 
 
+def _competing(a: list, b: list) -> bool:
+    """Two candidate groups that explain the same part of the residual: they change a common (channel, column).
+    Groups on disjoint columns are complementary (both may be present), never a tie."""
+    return bool({col for c in a for col in c.columns} & {col for c in b for col in c.columns})
+
+
 def unidentified(fit: FitResult | None, names: Sequence[str]) -> list[tuple[str, str, float]]:
     """(label a, label b, corr) of parameters of two different effects correlated beyond MAX_CORR."""
     if fit is None or fit.corr.size == 0:
@@ -352,9 +358,10 @@ def run_loop(model: Model, *, strategy: str = "single", max_rounds: int | None =
     A candidate is accepted when its held-out weighted RSS falls by more than ``ACCEPT_PER_PARAM`` per added
     parameter *and* it explains at least ``min_effect_share`` of the structured residual of the columns it
     touches (``sysid.residual_analysis``): a library effect that only nibbles at a residual the library
-    cannot explain is not added. Two candidates on different joints or stages whose held-out gains are
-    whose remaining held-out RSS differ by less than ``EQUAL_RSS`` (plus the noise's own fluctuation) are
-    ambiguous: neither is added. The result's verdict says whether
+    cannot explain is not added. Two candidates on different joints or stages that change a common output
+    column and whose remaining held-out RSS differ by less than ``EQUAL_RSS`` (plus the noise's own
+    fluctuation) are ambiguous: neither is added. Equal candidates on disjoint columns are complementary:
+    the best is added and the other is tested again in the next round. The result's verdict says whether
     the model is done, what is left unexplained (and what it depends on), or what was ambiguous.
 
     Args:
@@ -444,7 +451,7 @@ def run_loop(model: Model, *, strategy: str = "single", max_rounds: int | None =
         gain = lambda st: current.rss_held - st.rss_held
         tol = lambda st: EQUAL_RSS * min(st.rss_held, best[1].rss_held) + 3.0 * math.sqrt(2.0 * st.n_held)
         rivals = [p for p in passing[1:] if abs(p[1].rss_held - best[1].rss_held) <= tol(p[1])]
-        tie = next((p for p in rivals if not _variants(p[2], best[2])), None)
+        tie = next((p for p in rivals if not _variants(p[2], best[2]) and _competing(p[2], best[2])), None)
         if tie is not None:
             advice = (f"{best[2][0].effect.excitation} (for {best[2][0].effect.name}), and "
                       f"{tie[2][0].effect.excitation} (for {tie[2][0].effect.name})")

@@ -24,6 +24,7 @@ tendon_stiffness           encoder       motor   s (1)
 tendon_slack               encoder       motor   s_len (m)
 backlash                   encoder       motor   b (rad)
 joint_encoder_scale        encoder       joint   s (1)
+encoder_offset             encoder       motor   o (rad)
 =========================  ============  ======  ===========================================
 
 Register your own with :func:`register_effect` (see :mod:`legged_tendon.actuator.effects.registry`); an
@@ -38,13 +39,13 @@ from legged_tendon.actuator.effects.motor import Cogging, ThermalDerating
 from legged_tendon.actuator.effects.plugins import load_effect_modules, load_from_env
 from legged_tendon.actuator.effects.registry import effect_names, get_effect, register_effect, unregister_effect
 from legged_tendon.actuator.effects.saturation import CurrentSaturation, TorqueSpeedSaturation
-from legged_tendon.actuator.effects.sensor import JointEncoderScale, SensorOffsetScale
+from legged_tendon.actuator.effects.sensor import EncoderOffset, JointEncoderScale, SensorOffsetScale
 from legged_tendon.actuator.effects.tendon import Backlash, TendonSlack, TendonStiffness
 from legged_tendon.actuator.effects.transmission import AsymmetricEfficiency, CapstanFriction, CouplingError
 
 BUILTIN = (Delay, MotorLag, DeadZone, CurrentSaturation, TorqueSpeedSaturation, Cogging, ThermalDerating,
            CouplingError, AsymmetricEfficiency, CapstanFriction, CoulombViscous, Stribeck, JointSpring,
-           SensorOffsetScale, TendonStiffness, TendonSlack, Backlash, JointEncoderScale)
+           SensorOffsetScale, TendonStiffness, TendonSlack, Backlash, JointEncoderScale, EncoderOffset)
 for _cls in BUILTIN:
     if _cls.name not in effect_names():
         register_effect(_cls)

@@ -61,3 +61,26 @@ class JointEncoderScale(Effect):
             a = inputs.A[r, m]
             if a != 0.0:
                 sig.enc[:, :, base + m] -= f * a * inputs.q[None, :, joint]
+
+
+@wp.func
+def encoder_offset_wp(c: ChainCtx, env: int, leg: int, col: int, slot: int):
+    c.enc[env, col] = c.enc[env, col] + c.theta[env, slot, 0]
+
+
+class EncoderOffset(Effect):
+    """Zero offset of a motor encoder against the joint encoders (an uncalibrated or lost home position)."""
+
+    name = "encoder_offset"
+    title = "motor-encoder zero offset"
+    stages = ("encoder",)
+    index = "motor"
+    params = (Param("o", "rad", -3.2, 3.2, 0.0, ((-0.2, -0.02), (0.02, 0.2)), doc="zero offset, motor side"),)
+    channels = ("enc_err",)
+    description = ("The motor encoder of motor i reads theta_m + o: enc += o (motor side, constant). The simulated "
+                   "controller reads the offset reading too, as a robot whose encoder zero was never calibrated.")
+    excitation = "any: the offset shows in every sample (calibrate the zero against the joint encoders)"
+    warp = {"encoder": encoder_offset_wp}
+
+    def apply(self, stage, sig, theta, joint, inputs):
+        sig.enc[:, :, joint] += theta[:, 0][:, None]
