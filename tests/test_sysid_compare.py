@@ -32,6 +32,10 @@ def test_fit_percent_formula():
     assert fit_percent(y, np.full(4, 2.5)) == 0.0
     assert fit_percent(y, y + 1.0) == pytest.approx(100 * (1 - 2 / math.sqrt(5)))
     assert math.isnan(fit_percent(np.ones(3), np.zeros(3)))
+    # constant up to float rounding (a channel derived from constant signals): undefined, not -1e13 %
+    flat = 0.1 + np.array([0.0, 1.0, 0.0, 1.0]) * np.spacing(0.1)
+    assert math.isnan(fit_percent(flat, flat + 1e-3))
+    assert fit_percent(100.0 + 1e-6 * y, 100.0 + 1e-6 * y) == 100.0  # small variation on a large level is fine
     # stacked columns are centred per column
     Y = np.stack([y, 10 + y], axis=1)
     assert fit_percent(Y, np.stack([np.full(4, 2.5), np.full(4, 12.5)], axis=1)) == 0.0

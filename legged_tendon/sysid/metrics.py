@@ -21,7 +21,8 @@ def robust_sigma(r: np.ndarray, order: int = 3) -> np.ndarray:
 
 
 def fit_percent(y: np.ndarray, yhat: np.ndarray) -> float:
-    """100 (1 - ||y - yhat|| / ||y - mean(y)||) (NaN if y is constant).
+    """100 (1 - ||y - yhat|| / ||y - mean(y)||) (NaN if y is constant: its variation is at the level of float
+    rounding of its values, 1e-12 of their size).
 
     For (T, k) arrays (several columns stacked) the norms are Frobenius norms and every column is
     centred on its own mean, so a prediction that only knows each column's mean scores 0 %.
@@ -33,7 +34,7 @@ def fit_percent(y: np.ndarray, yhat: np.ndarray) -> float:
     if y.size == 0:
         return float("nan")
     den = np.linalg.norm(y - y.mean(axis=0))
-    if den == 0:
+    if den <= 1e-12 * np.linalg.norm(y):
         return float("nan")
     return float(100.0 * (1.0 - np.linalg.norm(y - yhat) / den))
 

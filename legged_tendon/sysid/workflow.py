@@ -108,9 +108,9 @@ def evaluate_step(model: Model, label: str, fit: FitResult | None = None) -> Lad
     cols = usable_columns(data)
     out = {c: v[None] for c, v in model.outputs().items()}
     if not cols:
-        raise ValueError(f"nothing to identify: the model predicts every measured channel ({', '.join(data.measured)}) "
-                         "of every joint exactly on the valid samples (constant signals, or a noise-free log of "
-                         "this very model), so there is no residual to explain")
+        raise ValueError(f"nothing to identify: no measured channel ({', '.join(data.measured)}) varies beyond the "
+                         "model on the valid samples (constant signals, or a noise-free log of this very model): there "
+                         "is no residual to explain")
     tr, he = Objective(data, data.train, cols), Objective(data, data.held, cols)
     rss_t, rss_h = float(tr.rss(out)[0]), float(he.rss(out)[0])
     k = sum(len(i.effect.params) for i in model.instances)
