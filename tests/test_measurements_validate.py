@@ -250,6 +250,13 @@ def test_rate_consistent_with_median_step(rate, ok):
         raises(log, f"rate_hz = {rate:g} Hz is inconsistent", "median time step 0.02 s", "> 5 %")
 
 
+@pytest.mark.parametrize("factor, unit", [(1e3, "ms"), (1e6, "us")])
+def test_time_in_another_unit_is_named(factor, unit):
+    log = good_log()
+    raises(with_channel("time", log.time * factor), "is inconsistent", f"time in {unit} instead of s?")
+    assert "instead of s" not in raises(with_channel("time", log.time * 7.0), "is inconsistent")  # no false hint
+
+
 def test_rate_uses_median_not_mean():
     t = np.arange(T) / RATE
     t[25:] += 1.0  # one 1 s gap (a pause in logging) leaves the median step at 0.02 s
@@ -309,6 +316,14 @@ def test_csv_truncated_last_row(tmp_path):
     _read_raises(p, "truncated file: last row (line 4) has 2 of 3 values")
     p.write_text("time,x_a,x_b\n0.0,1,2\n0.02,3,")  # cut right after a separator
     _read_raises(p, "truncated file: last row (line 3) ends in an empty value")
+
+
+@pytest.mark.parametrize("sep, name", [(";", "semicolons"), ("\t", "tabs")])
+def test_csv_with_another_separator_is_named(tmp_path, sep, name):
+    p = tmp_path / "run.csv"
+    _write_csv(p, sep.join(["time", "x_a", "x_b"]), [sep.join(["0.0", "1", "2"]), sep.join(["0.02", "3", "4"])],
+               _meta_json())
+    _read_raises(p, f"the header's columns are separated by {name}; this reader expects commas")
 
 
 def test_csv_cut_inside_its_last_number(tmp_path):

@@ -130,6 +130,11 @@ def read_csv(path: Path) -> Log:
         lines.pop()  # the trailing newline(s)
     if not lines:
         raise LogError(f"{path}: no header row (empty file; truncated?)")
+    if "," not in lines[0]:
+        for sep, name in ((";", "semicolons"), ("\t", "tabs"), (" ", "spaces")):
+            if sep in lines[0].strip():
+                raise LogError(f"{path}: the header's columns are separated by {name}; this reader expects commas "
+                               "(e.g. a spreadsheet's 'CSV (comma delimited)' export)")
     header = [c.strip() for c in lines[0].split(",")]
     # the fast parser for a well-formed file; the exact checks (and their messages) otherwise, and for a file
     # whose last row has no line end (rare: _parse_rows decides about that row)

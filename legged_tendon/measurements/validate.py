@@ -185,8 +185,11 @@ def _check_time(log: Log, src: str) -> None:
     med = float(np.median(dt))
     off = abs(med * rate - 1.0)
     if off > RATE_TOL:
+        ratio = med * rate
+        hint = next((f"; time in {unit} instead of s?" for unit, f in (("ms", 1e3), ("us", 1e6), ("ns", 1e9))
+                     if abs(ratio / f - 1.0) <= RATE_TOL), "")
         raise LogError(f"{src}: metadata rate_hz = {rate:.6g} Hz is inconsistent with the median time step "
-                       f"{med:.6g} s ({1.0 / med:.6g} Hz): off by {100 * off:.1f} % (> {100 * RATE_TOL:.0f} %)")
+                       f"{med:.6g} s ({1.0 / med:.6g} Hz): off by {100 * off:.1f} % (> {100 * RATE_TOL:.0f} %){hint}")
 
 
 def _check_plausible(log: Log, src: str) -> None:
