@@ -11,11 +11,12 @@ strength 0.9; or ``--log``) is replayed for C candidates by four methods, all in
     sysid_replay   the workbench's actuator-domain replay (``sysid`` chain, float64, all samples at once
                    per stage): C candidate parameter sets of a coulomb_viscous effect at the left knee
     warp_chain     the Warp backend (``actuator.warp_chain.WarpChain``) with the candidates as envs, one launch per sample,
-                   measured motor positions (m_meas path); "eager" launches and a captured "graph"
+                   measured motor positions (m_meas path): ``WindowedReplay`` in one window of all T samples;
+                   "eager" launches and a captured "graph"
     warp_windows   the Warp backend batched over windows (``sysid.warp_replay.WindowedReplay``): the T samples
                    cut into windows of --window samples, each started --burn_in samples early, all
-                   windows x candidates as envs of one chain (window + burn_in launches, graph-captured
-                   on CUDA); once varying the motor strength (agree: against numpy_ref) and once the
+                   windows x candidates as envs of one chain (window + burn_in launches, graph-captured);
+                   once varying the motor strength (agree: against numpy_ref) and once the
                    same coulomb_viscous@knee candidates as sysid_replay (agree: against one window)
     newton         whole-robot k-step multiple shooting in Newton (``sysid.NewtonBackend``): C x W
                    worlds (W windows of k samples), chain + physics
@@ -79,14 +80,6 @@ class ChainInputs:
         self.T, self.D = self.q.shape
 
 
-def make_chain(spec, C: int, device: str, strengths: np.ndarray):
-    from legged_tendon.actuator.warp_chain import WarpChain
-
-    chain = WarpChain(spec, C, device)
-    chain.set_env_params(strength=np.repeat(strengths[:, None], spec.D, axis=1))
-    return chain
-
-
 def numpy_replay(spec, x: ChainInputs, C: int, strengths: np.ndarray) -> np.ndarray:
     """(T, C, D) applied motor torque from the NumPy backend, one sample at a time."""
     from legged_tendon.actuator.numpy_chain import chain_step
@@ -102,39 +95,6 @@ def numpy_replay(spec, x: ChainInputs, C: int, strengths: np.ndarray) -> np.ndar
     return out
 
 
-class WarpReplay:
-    """The Warp chain over all samples: inputs preloaded as (T, C, D) device arrays, outputs recorded
-    into a (T, C, D) device array, one host transfer at the end."""
-
-    def __init__(self, chain, x: ChainInputs, C: int, device: str, graph: bool):
-        self.chain, self.x, self.C, self.device = chain, x, C, device
-        rep = lambda a: wp.array(np.repeat(a[:, None, :], C, axis=1).astype(np.float32), dtype=float, device=device)
-        self.q, self.qd, self.act, self.mm = rep(x.q), rep(x.qd), rep(x.target), rep(x.m_pos)
-        self.out = wp.zeros((x.T, C, x.D), dtype=float, device=device)
-        self.jf = wp.zeros((C, x.D), dtype=float, device=device)
-        self.tau0 = wp.array(np.repeat(x.tau0[None], C, axis=0).astype(np.float32), dtype=float, device=device)
-        self.graph = None
-        if graph:
-            self._loop()  # compile outside the capture
-            with wp.ScopedCapture(device=device) as cap:
-                self._loop()
-            self.graph = cap.graph
-
-    def _loop(self) -> None:
-        ch = self.chain
-        wp.copy(ch.tau_prev, self.tau0)
-        for t in range(self.x.T):
-            ch.step(self.q[t], self.qd[t], self.act[t], self.jf, m_meas=self.mm[t])
-            wp.copy(self.out[t], ch.buffers["tau_m"])
-
-    def __call__(self) -> np.ndarray:
-        if self.graph is not None:
-            wp.capture_launch(self.graph)
-        else:
-            self._loop()
-        return self.out.numpy()
-
-
 def sysid_replay_fn(log, params, C: int, rng: np.random.Generator) -> Callable[[], dict]:
     from legged_tendon.sysid.data import prepare
     from legged_tendon.sysid.model import Model
@@ -143,6 +103,13 @@ def sysid_replay_fn(log, params, C: int, rng: np.random.Generator) -> Callable[[
     inst, thetas = knee_friction_candidates(log, C, rng)
     model = Model(data)
     return lambda: model.predict_all([inst], [thetas], C)
+
+
+def replay_inputs(log, x: ChainInputs):
+    """The log's inputs for ``sysid.warp_replay.WindowedReplay`` (joint targets as the replay chain's actions)."""
+    from legged_tendon.sysid.warp_replay import ReplayInputs
+
+    return ReplayInputs(x.q, x.qd, x.target, x.m_pos, np.asarray(log["tau_m"], dtype=np.float64))
 
 
 def knee_friction_candidates(log, C: int, rng: np.random.Generator) -> tuple[Any, np.ndarray]:
@@ -161,9 +128,9 @@ def knee_friction_candidates(log, C: int, rng: np.random.Generator) -> tuple[Any
 def windows_rows(spec, log, x: ChainInputs, C: int, strengths: np.ndarray, ref: np.ndarray | None, device: str,
                  args, report) -> None:
     """The warp_windows rows: motor strength (agree: numpy_ref) and knee friction (agree: one window)."""
-    from legged_tendon.sysid.warp_replay import ReplayInputs, WindowedReplay
+    from legged_tendon.sysid.warp_replay import WindowedReplay
 
-    inp = ReplayInputs(x.q, x.qd, x.target, x.m_pos, np.asarray(log["tau_m"], dtype=np.float64))
+    inp = replay_inputs(log, x)
     dt = 1.0 / RATE_HZ
     rep = WindowedReplay(spec, inp, C, args.window, args.burn_in, device=device, dt=dt)
     rep.set_candidates(strength=np.repeat(strengths[:, None], spec.D, axis=1))
@@ -257,9 +224,12 @@ def main(argv: list[str] | None = None) -> int:
         s, _ = timed(fn, "cpu", args.repeats)
         report("sysid_replay", "cpu", "coulomb_viscous@knee", C * T, s, "-")
     if "warp_chain" not in skip:
-        chain = make_chain(spec, C, dev.alias, strengths)
-        for mode in ("eager", "graph"):
-            rep = WarpReplay(chain, x, C, dev.alias, graph=mode == "graph")
+        from legged_tendon.sysid.warp_replay import WindowedReplay
+
+        for mode in ("eager", "graph"):  # one window of all T samples: the sequential replay
+            rep = WindowedReplay(spec, replay_inputs(log, x), C, x.T, 0, device=dev.alias, graph=mode == "graph",
+                                 dt=1.0 / RATE_HZ)
+            rep.set_candidates(strength=np.repeat(strengths[:, None], spec.D, axis=1))
             s, out = timed(rep, dev.alias, args.repeats)
             agree = f"{np.max(np.abs(out - ref)):.2e}" if ref is not None else "-"
             report(f"warp_chain ({mode})", dev.alias, "motor strength", C * T, s, agree)

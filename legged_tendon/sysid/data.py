@@ -334,7 +334,7 @@ def unit_warnings(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray], 
                        "expected): another unit (mN*m, A of current) or scale than N*m?")
     # a constant offset between the motor encoders and A^T q: checked on the rigid columns (no tendon stretch
     # in their reading), where anything beyond the encoders' noise is a zero that was never calibrated
-    rigid_cols = np.flatnonzero(workbench_spec(params, log.joint_names, "stretch").compliance(params.K) == 0.0)
+    rigid_cols = np.flatnonzero(np.tile(params.tendon_stage, L) == 0)
     offset = np.median(m - rigid, axis=0)
     off = [(int(j), float(offset[j])) for j in rigid_cols if abs(offset[j]) > 0.05]
     if off:

@@ -73,7 +73,7 @@ class WindowedReplay:
         window: samples per window (each window's own outputs).
         burn_in: samples each window runs before its own (outputs discarded).
         device: Warp device.
-        graph: capture the launches as one CUDA graph (CUDA devices).
+        graph: capture the launches as one graph (Warp's ScopedCapture) and replay it.
         dt: chain step, s (the log's sample period: one chain evaluation per sample).
     """
 
@@ -106,7 +106,7 @@ class WindowedReplay:
         self._rec = wp.zeros((self.steps, self.W * self.C, D), dtype=float, device=dev)
         self._jf = wp.zeros((self.W * self.C, D), dtype=float, device=dev)
         self._graph = None
-        self._use_graph = bool(graph) and dev.is_cuda
+        self._use_graph = bool(graph)
         # host gather of the owned samples: out[s, c] = rec[s - start_w, w*C + c] for s in window w
         s = np.arange(T)
         w = s // window
@@ -132,7 +132,7 @@ class WindowedReplay:
             wp.copy(self._rec[t], ch.buffers["tau_m"])
 
     def run(self) -> None:
-        """Run the replay on the device (no host transfer); the first call on CUDA captures the graph."""
+        """Run the replay on the device (no host transfer); with ``graph`` the first call captures it."""
         if self._use_graph and self._graph is None:
             self._launches()  # compile outside the capture
             with wp.ScopedCapture(device=self.device) as cap:
