@@ -55,3 +55,23 @@ def test_benchmark_replay_rejects_short_logs(capsys):
     with pytest.raises(SystemExit) as exc:
         benchmark_replay.main(["--device", "cpu", "--samples", "60"])
     assert exc.value.code == 2 and "--samples" in capsys.readouterr().err
+
+
+def test_time_to_jump_flags_checked_before_training(tmp_path, capsys):
+    from legged_tendon.scripts import benchmark_time_to_jump as ttj
+
+    with pytest.raises(SystemExit) as e:
+        ttj.main(["--evaluate", str(tmp_path), "--no_eval", "--device", "cpu"])
+    assert e.value.code == 2 and "--no_eval" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:  # a run without the training's launch time
+        ttj.main(["--evaluate", str(tmp_path), "--device", "cpu"])
+    assert e.value.code == 2 and "time_to_jump.json" in capsys.readouterr().err
+
+
+def test_time_to_jump_checkpoints_in_iteration_order(tmp_path):
+    from legged_tendon.scripts.benchmark_time_to_jump import checkpoints
+
+    for it in (100, 20, 3):
+        (tmp_path / f"model_{it}.pt").write_bytes(b"")
+    (tmp_path / "model_best.pt").write_bytes(b"")  # not an iteration
+    assert [it for it, _ in checkpoints(tmp_path)] == [3, 20, 100]

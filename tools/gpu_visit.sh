@@ -6,14 +6,18 @@
 # Phases (each writes $ROOT/out/<phase>.txt):
 #   info      card, driver, package versions
 #   check     eager vs eager (default and deterministic solver: the floor), graph vs no graph (1024, 4096;
-#             compiled 4096), compiled vs eager, all from construction; writes out/graph_ok when the graph
-#             checks pass (else ttj and exp train without the post-physics graph)
+#             compiled 4096), compiled vs eager, all from construction; writes out/graph_bad when a graph
+#             check fails (then ttj and exp train without the post-physics graph)
 #   profile   CUDA-event phase split + kernel table at 4096 and 16384 envs (compiled; graph + eager torch)
-#   bench     benchmark_env (1024 4096 16384); with BENCH_ALL=1 also benchmark_kernels and benchmark_replay
+#   bench     benchmark_env (1024 4096 16384; its per-size graph check writes out/graph_bad on a
+#             mismatch; BENCH_ARGS="--effects plant_hidden_effects.toml" adds the plant's effects); with BENCH_ALL=1 also benchmark_kernels and benchmark_replay
 #             (default sizes, and 2000 samples x 256 candidates for the windowed replay against the CPU)
 #   ttj       time to a jumping policy (4096 envs), every 10th checkpoint evaluated
-#   exp       experiments: 3 tasks x 5 seeds, 4096 envs, close the loop (EXP_ARGS adds/overrides arguments)
+#   ttj_train the same training alone; it then starts ttj_eval (the untimed evaluation) in the background,
+#             beside the next phase
+#   exp       experiments: 3 tasks x 5 seeds, 4096 envs, close the loop unless EXP_CL=0 (EXP_ARGS adds/overrides arguments)
 # Variables: ROOT (default /root/lt), BENCH_ARGS (e.g. --no_graph), TTJ_S, EXP_ITERS, EXP_JOBS, EXP_CL_ITERS,
+#   REPLAY_DEFAULT=0 (bench: only the 2000 x 256 replay), EXP_CL=0 (no close loop),
 #   EXP_PARTS (a folder of finished units' parts from an earlier visit's exp.tgz: exp resumes from them).
 # The machine is returned ~30 s after a call ends, and the background phases end with it: follow a
 # 'start' with 'watch' calls back to back, and do the local work after the visit.
@@ -35,17 +39,17 @@ for p in ("warp-lang", "newton", "mujoco", "mujoco-warp", "rsl-rl-lib", "tensord
 PY
   git log -1 --format="commit %H %s" 2>/dev/null || true
 }
-p_check() {  # each line: what is compared, then OK/MISMATCH; graph_ok is written when the captures agree
+p_check() {  # each line: what is compared, then OK/MISMATCH; graph_bad is written when a capture disagrees
   python legged_tendon/scripts/check_step.py --device cuda:0 --envs 1024 --pair eager --nondeterministic
   echo "eager vs eager, default solver rc=$?"
   python legged_tendon/scripts/check_step.py --device cuda:0 --envs 1024 --pair eager; echo "eager vs eager rc=$?"
   python legged_tendon/scripts/check_step.py --device cuda:0 --envs 1024 4096; g1=$?; echo "graph rc=$g1"
   python legged_tendon/scripts/check_step.py --device cuda:0 --envs 4096 --compile; g2=$?; echo "graph + compile rc=$g2"
-  [ $g1 = 0 ] && [ $g2 = 0 ] && touch "$ROOT/out/graph_ok"
+  [ $g1 = 0 ] && [ $g2 = 0 ] || touch "$ROOT/out/graph_bad"
   python legged_tendon/scripts/check_step.py --device cuda:0 --envs 4096 --compile --no_graph; echo "compile rc=$?"
   [ $g1 = 0 ] || { python legged_tendon/scripts/check_step.py --device cuda:0 --envs 256 --state 3; echo "state rc=$?"; }
 }
-graph_set() { [ -f "$ROOT/out/graph_ok" ] || echo "--set env.sim.graph_post_physics=False"; }
+graph_set() { [ -f "$ROOT/out/graph_bad" ] && echo "--set env.sim.graph_post_physics=False"; }
 p_profile() {
   python legged_tendon/scripts/profile_step.py --device cuda:0 --envs 4096 16384 --json "$ROOT/out/profile.json"
   python legged_tendon/scripts/profile_step.py --device cuda:0 --envs 4096 16384 --compile off \
@@ -53,10 +57,12 @@ p_profile() {
 }
 p_bench() {
   timeout ${BENCH_S:-420} python legged_tendon/scripts/benchmark_env.py --device cuda:0 --envs ${BENCH_ENVS:-4096 16384 1024} \
-    --steps ${BENCH_STEPS:-50} --ppo_iters ${BENCH_PPO:-2} ${BENCH_ARGS:-} --json "$ROOT/out/bench_env.json"; echo "bench_env rc=$?"
+    --steps ${BENCH_STEPS:-50} --ppo_iters ${BENCH_PPO:-2} ${BENCH_ARGS:-} --json "$ROOT/out/bench_env.json"; b=$?
+  echo "bench_env rc=$b"  # its per-size check is the graph check (deterministic solver) when no check phase ran
+  grep -q "^\[bench\] FAILED" "$ROOT/out/bench.txt" && touch "$ROOT/out/graph_bad"
   [ "${BENCH_ALL:-0}" = 1 ] || return 0
   timeout 60 python legged_tendon/scripts/benchmark_kernels.py --device cuda:0 --envs 4096 16384; echo "kernels rc=$?"
-  timeout 120 python legged_tendon/scripts/benchmark_replay.py --device cuda:0; echo "replay rc=$?"
+  [ "${REPLAY_DEFAULT:-1}" = 1 ] && { timeout 120 python legged_tendon/scripts/benchmark_replay.py --device cuda:0; echo "replay rc=$?"; }
   timeout 240 python legged_tendon/scripts/benchmark_replay.py --device cuda:0 --samples 2000 --candidates 256 \
     --skip newton; echo "replay (2000 x 256) rc=$?"
 }
@@ -65,11 +71,22 @@ p_ttj() {
     --save_interval 10 --log_root "$ROOT/ttj" --eval_envs 32 --eval_seconds 6 ${TTJ_ARGS:-$(graph_set)} \
     --json "$ROOT/out/time_to_jump.json"; echo "ttj rc=$?"
 }
+p_ttj_train() {  # the timed training alone; its checkpoint evaluation (untimed) starts in the background
+  python legged_tendon/scripts/benchmark_time_to_jump.py --device cuda:0 --num_envs 4096 --max_time_s ${TTJ_S:-100} \
+    --save_interval 10 --log_root "$ROOT/ttj" --no_eval ${TTJ_ARGS:-$(graph_set)}; echo "ttj_train rc=$?"
+  setsid nohup bash "$0" _run ttj_eval > "$ROOT/visit_ttj_eval.log" 2>&1 < /dev/null &
+  echo $! > "$ROOT/bg_ttj_eval.pid"
+}
+p_ttj_eval() {
+  run=$(ls -d "$ROOT"/ttj/*/*_ttj | tail -n 1)
+  python legged_tendon/scripts/benchmark_time_to_jump.py --evaluate "$run" --device cuda:0 --eval_envs 32 \
+    --eval_seconds 6 --json "$ROOT/out/time_to_jump.json"; echo "ttj_eval rc=$?"
+}
 p_exp() {
   if [ -n "${EXP_PARTS:-}" ]; then mkdir -p "$ROOT/exp/parts" && cp "$EXP_PARTS"/* "$ROOT/exp/parts/"; fi
   python legged_tendon/scripts/experiments.py --device cuda:0 --num_envs 4096 --seeds 1 2 3 4 5 \
-    --iterations ${EXP_ITERS:-200} --jobs ${EXP_JOBS:-5} --eval_envs 64 --eval_seconds 10 --close_loop \
-    --close_loop_iterations ${EXP_CL_ITERS:-150} --out "$ROOT/exp" --resume ${EXP_ARGS:-$(graph_set | sed 's/env\.//')}
+    --iterations ${EXP_ITERS:-200} --jobs ${EXP_JOBS:-5} --eval_envs 64 --eval_seconds 10 \
+    $([ "${EXP_CL:-1}" = 1 ] && echo --close_loop --close_loop_iterations ${EXP_CL_ITERS:-150}) --out "$ROOT/exp" --resume ${EXP_ARGS:-$(graph_set | sed 's/env\.//')}
   echo "exp rc=$?"
 }
 p_wait_bg() {  # wait for the phases started with start_bg (e.g. before timing anything)

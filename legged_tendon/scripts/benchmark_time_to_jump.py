@@ -8,7 +8,8 @@ in order on the nominal robot (``--eval_envs`` envs, ``--eval_seconds`` s, no no
 prints one line per checkpoint: seconds from launch (the checkpoint file's write time minus the
 process start), iteration, apex height gain, landing success. The answer is the first checkpoint with
 apex gain >= ``--apex`` m and landing success >= ``--landing``. ``--evaluate RUN`` skips training and
-evaluates an existing run whose ``time_to_jump.json`` holds the launch time.
+evaluates an existing run whose ``time_to_jump.json`` holds the launch time; ``--no_eval`` trains and
+stops there (the evaluation then runs later, elsewhere or beside other work: it is not timed).
 """
 
 from __future__ import annotations
@@ -89,6 +90,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="config override of the training, repeatable: env.<key>=V or train.<key>=V, e.g. "
                          "env.sim.graph_post_physics=True")
     ap.add_argument("--evaluate", default=None, help="evaluate this existing run folder instead of training")
+    ap.add_argument("--no_eval", action="store_true",
+                    help="train only: record the launch time in <run>/time_to_jump.json for a later --evaluate RUN")
     ap.add_argument("--json", default=None, help="write the table as JSON here (default <run>/time_to_jump.json)")
     args = ap.parse_args(argv)
     if min(args.num_envs, args.max_iterations, args.save_interval, args.eval_envs) < 1 or args.eval_seconds <= 0:
@@ -108,6 +111,8 @@ def main(argv: list[str] | None = None) -> int:
         resolve(get_task(args.task).train_cfg, train_over)
     except (ValueError, ConfigError) as exc:
         ap.error(f"--set: {exc}" if not str(exc).startswith("--set") else str(exc))
+    if args.evaluate and args.no_eval:
+        ap.error("--no_eval trains without evaluating; it cannot be combined with --evaluate")
     if args.evaluate:
         run_dir = Path(args.evaluate)
         meta_path = run_dir / "time_to_jump.json"
@@ -126,6 +131,9 @@ def main(argv: list[str] | None = None) -> int:
         meta = {"launch_time": launch, "command": " ".join(sys.argv), "task": args.task, "num_envs": args.num_envs,
                 "device": args.device, "trained_s": time.time() - launch}
         (run_dir / "time_to_jump.json").write_text(json.dumps(meta, indent=2))
+        if args.no_eval:
+            print(f"[time-to-jump] trained; evaluate with --evaluate {run_dir}")
+            return 0
     res = evaluate_run(args.task, run_dir, launch, args.eval_device or args.device, args.eval_envs,
                        args.eval_seconds, args.apex, args.landing)
     meta.update(res)
