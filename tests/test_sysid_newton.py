@@ -119,6 +119,18 @@ def test_predictions_after_a_gap_inside_their_window_are_dropped(log, cache, dev
     assert not (res.splits["train"][65:71] | res.splits["held"][65:71]).any()
 
 
+def test_predictions_across_a_dropout_are_dropped(log, cache, device):
+    q = log["q"].copy()
+    q[65, 2] = np.nan  # one lost joint reading inside the window that starts at sample 60
+    res = NewtonBackend([{"strength": TRUE_STRENGTH}], ShootingConfig(k=K, device=device), engine_cache=cache).result(
+        log.with_channels({"q": q}))
+    h = res.horizon
+    assert h[61:65].tolist() == [1, 2, 3, 4] and not h[65:71].any()
+    assert h[71:81].tolist() == list(range(1, 11))
+    assert all(np.isfinite(v).all() for v in res.measured.values()) and np.isfinite(res.cost("train")).all()
+    assert not (res.splits["train"][65:71] | res.splits["held"][65:71]).any()
+
+
 def result_horizon(log, cache, device) -> np.ndarray:
     return NewtonBackend([{"strength": TRUE_STRENGTH}], ShootingConfig(k=K, device=device), engine_cache=cache).result(
         log).horizon

@@ -60,7 +60,10 @@ def _warn_cut(path: Path, lineno: int, last_value: str, rows_read: int) -> None:
 
 def _parse_fast(body: list[str], ncol: int) -> np.ndarray | None:
     """The rows parsed by ``pyarrow.csv`` (several times faster than splitting in Python), or None if it refuses
-    them (then ``_parse_rows`` finds and names the problem). Empty cells and blank lines are refused here too."""
+    them (then ``_parse_rows`` finds and names the problem). An empty cell is NaN (a missing reading); blank
+    lines and a last row ending in an empty cell (a cut file?) are left to ``_parse_rows``."""
+    if not body or not body[-1].split(",")[-1].strip() or not all(line.strip() for line in body):
+        return None
     try:
         import pyarrow as pa
         import pyarrow.csv as pacsv
@@ -72,18 +75,20 @@ def _parse_fast(body: list[str], ncol: int) -> np.ndarray | None:
             pa.py_buffer("\n".join(body).encode("utf-8") + b"\n"),
             read_options=pacsv.ReadOptions(column_names=names),
             parse_options=pacsv.ParseOptions(ignore_empty_lines=False, newlines_in_values=False),
-            convert_options=pacsv.ConvertOptions(column_types={n: pa.float64() for n in names}, null_values=[],
+            convert_options=pacsv.ConvertOptions(column_types={n: pa.float64() for n in names}, null_values=[""],
                                                  strings_can_be_null=False, quoted_strings_can_be_null=False))
     except (pa.ArrowInvalid, pa.ArrowTypeError):
         return None
     if table.num_rows != len(body):
         return None
-    return np.column_stack([table.column(j).to_numpy() for j in range(ncol)]) if ncol else np.zeros((len(body), 0))
+    cols = [table.column(j).to_numpy(zero_copy_only=False).astype(np.float64) for j in range(ncol)]
+    return np.column_stack(cols) if ncol else np.zeros((len(body), 0))
 
 
 def _parse_rows(lines: list[str], ncol: int, path: Path, ends_with_newline: bool = True) -> np.ndarray:
     """Rows of numbers; LogError naming the line for short/long rows or non-numbers, and for a last row
-    without its line end (a file cut inside its last value: ``37.31`` cut to ``3`` would parse)."""
+    without its line end (a file cut inside its last value: ``37.31`` cut to ``3`` would parse). An empty
+    cell elsewhere is NaN (a missing reading: ``measurements.dropouts``)."""
     rows = []
     last = len(lines)  # line numbers: header is line 1, data starts at line 2
     for k, line in enumerate(lines):
@@ -100,7 +105,7 @@ def _parse_rows(lines: list[str], ncol: int, path: Path, ends_with_newline: bool
         if k == last - 1 and not ends_with_newline:
             _warn_cut(path, k + 2, cells[-1], len(rows))
             break
-        rows.append(cells)
+        rows.append([c if c.strip() else "nan" for c in cells])
     if not rows:
         return np.zeros((0, ncol))
     try:

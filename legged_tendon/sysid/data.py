@@ -44,6 +44,7 @@ from legged_tendon.actuator.numpy_chain import (
 from legged_tendon.assets.actuator_params import ActuatorParams
 from legged_tendon.kernels.transmission_ref import joint_to_motor_pos
 from legged_tendon.measurements import CTRL_Q, CTRL_QD, REPLAY_INVALID, Log, LogError, validate_log
+from legged_tendon.measurements.dropouts import describe_dropouts, fill_dropouts
 from legged_tendon.measurements.gaps import describe_gaps, gap_starts
 from legged_tendon.sysid.metrics import robust_sigma
 from legged_tendon.sysid.phases import phase_labels
@@ -194,6 +195,8 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
         LogError: the log is malformed, lacks a needed channel, or does not fit the robot.
     """
     src = source or str(log.meta.get("source", "log"))
+    raw_log = log
+    log, dropped = fill_dropouts(log, src)  # NaN/inf samples: interpolated here, left out of the fit below
     validate_log(log, required=list(REQUIRED), source=src)
     outs = [c for c in config.channels if c in ("tau_m", "tau_j") and c in log] + (
         ["enc_err"] if "enc_err" in config.channels else [])
@@ -259,6 +262,15 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
             cut[max(0, i - before): i + after] = True
         warnings.append(f"{src}: {describe_gaps(log.time, gaps)}: {int((cut & valid).sum())} samples around them "
                         f"left out of the fit (the replay runs across a gap as if the log were contiguous)")
+        valid &= ~cut
+    if dropped.any():
+        before = int(np.ceil(0.5 * config.sg_window_s / dt)) if config.velocity == "offline" else 0
+        after = int(np.ceil(config.gap_settle_s / dt))
+        cut = np.zeros(T, dtype=bool)
+        for i in np.flatnonzero(dropped):
+            cut[max(0, i - before): i + 1 + after] = True
+        warnings.append(f"{describe_dropouts(raw_log, dropped, src)}: filled by interpolation for the replay; "
+                        f"{int((cut & valid).sum())} samples around them left out of the fit")
         valid &= ~cut
     t = log.time - log.time[0]
     period = max(2, round(1.0 / config.holdout_fraction))

@@ -22,6 +22,7 @@ from legged_tendon.actuator.spec import effects_from_params
 from legged_tendon.assets.actuator_params import ActuatorParams, load_actuator_params
 from legged_tendon.assets.robot_params import robot_dir
 from legged_tendon.measurements import Log, LogError, read_log, validate_log
+from legged_tendon.measurements.dropouts import fill_dropouts
 from legged_tendon.sysid import plots
 from legged_tendon.sysid.compare import CompareResult
 from legged_tendon.sysid.data import REQUIRED, ReplayConfig
@@ -80,19 +81,22 @@ def load_topic_map(path: str | Path) -> tuple[dict, list[str] | None]:
 
 def read_replay_log(path: str | Path, topic_map: str | Path | None = None) -> Log:
     """Read a log for the actuator-domain replay (LogError with a one-line reason); an .mcap file needs a
-    ``topic_map`` file (see :func:`load_topic_map`), whose ``joint_names`` replace the log's."""
+    ``topic_map`` file (see :func:`load_topic_map`), whose ``joint_names`` replace the log's. NaN/inf
+    samples are kept as they are (``measurements.dropouts``: the replay fills them and leaves them out)."""
     if topic_map is None:
         if Path(path).suffix == ".mcap":
             raise LogError(f"{path}: an MCAP log needs a topic map (--topic-map FILE: channel -> topic/field, "
                            "see docs/log_schema.md)")
-        return read_log(path, required=list(REQUIRED))
-    tmap, names = load_topic_map(topic_map)
-    log = read_log(path, topic_map=tmap, validate=names is None, required=list(REQUIRED))
-    if names is not None:
-        if len(names) != log.num_joints:
-            raise LogError(f"{topic_map}: {len(names)} joint_names for a log of {log.num_joints} joints")
-        log = Log(log.channels, {**log.meta, "joint_names": list(names)})
-        validate_log(log, required=list(REQUIRED), source=str(path))
+        log = read_log(path, validate=False)
+    else:
+        tmap, names = load_topic_map(topic_map)
+        log = read_log(path, topic_map=tmap, validate=False)
+        if names is not None:
+            if len(names) != log.num_joints:
+                raise LogError(f"{topic_map}: {len(names)} joint_names for a log of {log.num_joints} joints")
+            log = Log(log.channels, {**log.meta, "joint_names": list(names)})
+    # NaN/inf samples (dropouts) are allowed: the replay fills them and leaves them out (sysid.data.prepare)
+    validate_log(fill_dropouts(log, str(path))[0], required=list(REQUIRED), source=str(path))
     return log
 
 

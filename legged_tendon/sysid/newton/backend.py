@@ -43,6 +43,7 @@ from legged_tendon.envs.base.config import resolve
 from legged_tendon.envs.base.setup import RobotSetup
 from legged_tendon.envs.registry import get_task
 from legged_tendon.measurements import Log, LogError, validate_log
+from legged_tendon.measurements.dropouts import fill_dropouts
 from legged_tendon.measurements.gaps import gaps_before
 from legged_tendon.sim.world import SimSettings
 from legged_tendon.sysid.compare import compare_prediction
@@ -216,8 +217,10 @@ class NewtonBackend:
         ctype = cfg.control_type or setup.spec.use.control_type
         cmd_name = COMMAND[ctype]
         needed = list(STATE_CHANNELS) + [cmd_name]
+        # NaN/inf samples (dropouts) are filled; a window's predictions across one are dropped below
+        log, dropped = fill_dropouts(log.subset([c for c in needed + ["tau_m", "contact"] if c in log]), src)
         # only the channels the replay reads are checked (a T-mode rollout's q_target is not a target)
-        validate_log(log.subset([c for c in needed + ["tau_m", "contact"] if c in log]), required=needed, source=src)
+        validate_log(log, required=needed, source=src)
         if tuple(log.joint_names) != setup.joint_names:
             raise LogError(f"{src}: joint names {log.joint_names} differ from the robot's {list(setup.joint_names)}")
         T, k = log.num_samples, int(cfg.k)
@@ -234,10 +237,11 @@ class NewtonBackend:
         starts = np.arange(0, T - 1, k)
         W = starts.size
         horizon = np.zeros(T, dtype=np.int64)
-        gap_count = gaps_before(log.time, log.rate_hz)  # a prediction after a gap in its own window is dropped
+        # a prediction after a gap or a dropout in its own window (or from a filled start state) is dropped
+        gap_count = gaps_before(log.time, log.rate_hz) + np.cumsum(dropped)
         for s in starts:
             h = np.arange(1, min(k, T - 1 - s) + 1)
-            horizon[s + h] = np.where(gap_count[s + h] == gap_count[s], h, 0)
+            horizon[s + h] = np.where((gap_count[s + h] == gap_count[s]) & ~dropped[s], h, 0)
         train, held = block_split(log.time, horizon >= 1, cfg.block_s, cfg.holdout_fraction)
         if train.sum() < 10 or held.sum() < 10:
             raise LogError(f"{src}: log of {log.duration:.3g} s is too short for a training and a held-out split "
