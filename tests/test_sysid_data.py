@@ -38,8 +38,8 @@ def _without(log: Log, *names: str) -> Log:
     (lambda lg: _without(lg, "tau_m", "tau_j"), "needs a measured torque"),
     (lambda lg: lg.slice(0.0, 0.05), "too few"),
     (lambda lg: lg.slice(0.0, 0.3), "too short for a training and a held-out split"),
-    (lambda lg: lg.with_channels({"q": np.where(np.arange(lg.num_samples)[:, None] == 7, np.nan, lg["q"])}),
-     "channel 'q' sample 7"),
+    (lambda lg: lg.with_channels({"q": np.where(np.arange(10)[None, :] == 7, np.nan, lg["q"])}),
+     r"channel 'q' \(right_hip_yaw\) has no finite sample"),  # one dropped row is filled (test_dropouts.py)
     (lambda lg: lg.with_channels({"q": np.degrees(lg["q"]) * 40}), "degrees given instead of radians"),
     (lambda lg: lg.with_channels({}, {"sensor_pipeline": {"delay_s": "two"}}), "sensor_pipeline.delay_s"),
     (lambda lg: lg.with_channels({}, {"sensor_pipeline": {"delay_s": -0.1}}), "sensor_pipeline.delay_s"),

@@ -43,9 +43,11 @@ from legged_tendon.actuator.numpy_chain import (
 )
 from legged_tendon.assets.actuator_params import ActuatorParams
 from legged_tendon.kernels.transmission_ref import joint_to_motor_pos
+from legged_tendon.assets.robot_params import JOINT_NAMES, LEG_NAMES
 from legged_tendon.measurements import CTRL_Q, CTRL_QD, REPLAY_INVALID, Log, LogError, validate_log
 from legged_tendon.measurements.dropouts import describe_dropouts, fill_dropouts
 from legged_tendon.measurements.gaps import describe_gaps, gap_starts
+from legged_tendon.measurements.joint_order import to_robot_order
 from legged_tendon.sysid.metrics import robust_sigma
 from legged_tendon.sysid.phases import phase_labels
 
@@ -188,6 +190,14 @@ def _elastic(log: Log, cfg: ReplayConfig) -> str:
     return conv
 
 
+def robot_joint_names(params: ActuatorParams) -> tuple[str, ...] | None:
+    """The robot's joint names in its order for ``params``: the biped's (``assets.robot_params``) when the file
+    has its joints per leg; None for another robot (its logs are taken in column order)."""
+    if params.joints_per_leg != len(JOINT_NAMES):
+        return None
+    return tuple(f"{side}_{j}" for side in LEG_NAMES for j in JOINT_NAMES)
+
+
 def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfig(), source: str = "") -> ReplayData:
     """Validate a log and prepare it for the actuator-domain replay.
 
@@ -198,6 +208,8 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
     raw_log = log
     log, dropped = fill_dropouts(log, src)  # NaN/inf samples: interpolated here, left out of the fit below
     validate_log(log, required=list(REQUIRED), source=src)
+    names = robot_joint_names(params)
+    log, note = (to_robot_order(log, names, params.joints_per_leg, source=src) if names else (log, None))  # by name
     outs = [c for c in config.channels if c in ("tau_m", "tau_j") and c in log] + (
         ["enc_err"] if "enc_err" in config.channels else [])
     if not any(c in log for c in ("tau_m", "tau_j")):
@@ -222,7 +234,7 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
             config = replace(config, velocity="logged")
     elif config.velocity is None:
         config = replace(config, velocity="offline")
-    warnings = unit_warnings(log, params, raw, src)
+    warnings = ([note] if note else []) + unit_warnings(log, params, raw, src)
     tau_m_raw = log["tau_m"] if "tau_m" in log else np.clip(raw["tau_cmd"], -params.peak_torque.max(),
                                                              params.peak_torque.max())
     tau_prev = np.vstack([tau_m_raw[:1], tau_m_raw[:-1]])

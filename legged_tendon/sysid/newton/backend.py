@@ -45,6 +45,7 @@ from legged_tendon.envs.registry import get_task
 from legged_tendon.measurements import Log, LogError, validate_log
 from legged_tendon.measurements.dropouts import fill_dropouts
 from legged_tendon.measurements.gaps import gaps_before
+from legged_tendon.measurements.joint_order import to_robot_order
 from legged_tendon.sim.world import SimSettings
 from legged_tendon.sysid.compare import compare_prediction
 from legged_tendon.sysid.newton.candidates import CandidateScores, candidate_spec, normalise_candidate, world_params
@@ -221,8 +222,8 @@ class NewtonBackend:
         log, dropped = fill_dropouts(log.subset([c for c in needed + ["tau_m", "contact"] if c in log]), src)
         # only the channels the replay reads are checked (a T-mode rollout's q_target is not a target)
         validate_log(log, required=needed, source=src)
-        if tuple(log.joint_names) != setup.joint_names:
-            raise LogError(f"{src}: joint names {log.joint_names} differ from the robot's {list(setup.joint_names)}")
+        # columns by joint name in the model's order; names that are not the model's are an error
+        log, _ = to_robot_order(log, setup.joint_names, len(setup.joint_names), source=src, strict=True)
         T, k = log.num_samples, int(cfg.k)
         if k > T - 1:
             raise ValueError(f"k: {k} samples per window do not fit a log of {T} samples (need k <= {T - 1})")

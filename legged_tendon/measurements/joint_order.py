@@ -1,0 +1,70 @@
+"""A log's joints in the robot's order: per-joint columns are taken by name, not by position.
+
+A robot's logger may write its joints in any order (alphabetically, right leg first, ...). The replays
+need the robot's order (the coupling matrix and the parameter file are per leg, joint by joint), so
+:func:`to_robot_order` permutes every per-joint channel (the schema's ``"D"`` channels and the ``x_``
+extras of the same width) into that order by joint name. A log of whole legs only (a one-leg test stand)
+is kept in the robot's order of those legs.
+
+Names that are not the robot's at all (another naming scheme) are taken in the robot's order, with a
+warning; names of which some are the robot's and some are not are an error naming the strangers (a typo
+would otherwise shift every column after it).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from legged_tendon.measurements.log import Log
+from legged_tendon.measurements.schema import CHANNELS, LogError, is_extra
+
+
+def to_robot_order(log: Log, robot_names: Sequence[str], joints_per_leg: int, source: str = "",
+                   strict: bool = False) -> tuple[Log, str | None]:
+    """(log with its per-joint channels in the robot's order, warning or None).
+
+    Args:
+        log: the log (not modified).
+        robot_names: the robot's joint names in its order (legs one after another).
+        joints_per_leg: joints per leg of ``robot_names``.
+        source: name at the start of messages.
+        strict: names that are not the robot's are an error (else: taken by position, with a warning).
+
+    Raises:
+        LogError: some names are the robot's and some are not, a leg is incomplete, or (``strict``) a name is
+            not the robot's.
+    """
+    src = source or str(log.meta.get("source", "log"))
+    names = list(log.joint_names)
+    robot = list(robot_names)
+    if names == robot[: len(names)] and len(names) % joints_per_leg == 0:
+        return log, None
+    index = {n: i for i, n in enumerate(robot)}
+    strangers = [n for n in names if n not in index]
+    if strangers:
+        if strict or len(strangers) < len(names):
+            raise LogError(f"{src}: joint name(s) {strangers} are not joints of the robot (its joints: "
+                           f"{', '.join(robot)})")
+        return log, (f"{src}: joint names {names[:2]}... are not the robot's ({robot[0]}, {robot[1]}, ...): the "
+                     f"columns are taken in the robot's order")
+    order = sorted(range(len(names)), key=lambda k: index[names[k]])
+    legs = {index[n] // joints_per_leg for n in names}
+    missing = [robot[leg * joints_per_leg + j] for leg in sorted(legs) for j in range(joints_per_leg)
+               if robot[leg * joints_per_leg + j] not in names]
+    if missing:
+        need = f"all {len(robot)} joints" if joints_per_leg == len(robot) else f"whole legs of {joints_per_leg} joints"
+        raise LogError(f"{src}: joint(s) {missing} missing (the replay needs {need})")
+    expect = [robot[leg * joints_per_leg + j] for leg in sorted(legs) for j in range(joints_per_leg)]
+    if names == expect:
+        return log, None
+    perm = np.asarray(order)
+    D = len(names)
+    chans = {}
+    for name, arr in log.channels.items():
+        spec = CHANNELS.get(name)
+        per_joint = (spec is not None and spec.width == "D") or (is_extra(name) and arr.ndim == 2 and arr.shape[1] == D)
+        chans[name] = arr[:, perm] if per_joint else arr
+    out = Log(chans, {**log.meta, "joint_names": expect})
+    return out, None
