@@ -1,4 +1,4 @@
-"""Dropouts (NaN/inf samples, empty CSV cells): filled for the replay, left out of the fits, said once."""
+"""Logger artefacts: dropouts (NaN/inf samples, empty CSV cells) and repeated samples, filled or left out and said once."""
 
 from __future__ import annotations
 
@@ -96,3 +96,23 @@ def test_an_empty_last_cell_still_reads_as_a_cut_file(log, tmp_path):
     path.write_text(text[: text.rfind(",") + 1] + "\n")
     with pytest.raises(LogError, match="truncated file: last row .* ends in an empty value"):
         read_log(path, validate=False)
+
+
+def test_a_sample_written_twice_is_left_out_once_and_said(log, params):
+    from legged_tendon.measurements.repeats import drop_repeated_samples
+
+    i = 700
+    keep = np.r_[np.arange(i + 1), i, np.arange(i + 1, log.num_samples)]  # sample i twice
+    twice = Log({k: v[keep] for k, v in log.channels.items()}, log.meta)
+    out, n = drop_repeated_samples(twice)
+    assert n == 1 and out.num_samples == log.num_samples
+    assert all(np.array_equal(out[k], log[k]) for k in log.channels)
+    data = prepare(twice, params)
+    assert data.log.num_samples == log.num_samples
+    assert any("1 repeated sample(s)" in w for w in data.warnings)
+    assert np.array_equal(data.valid, prepare(log, params).valid)
+    other = {k: v.copy() for k, v in twice.channels.items()}
+    other["q"][i + 1, 0] += 1e-3  # same time, another value: which one is right is not for the workbench to say
+    with pytest.raises(LogError, match=f"channel 'time' sample {i + 1}: duplicated time"):
+        prepare(Log(other, log.meta), params)
+    assert drop_repeated_samples(log)[0] is log

@@ -48,6 +48,7 @@ from legged_tendon.measurements import CTRL_Q, CTRL_QD, REPLAY_INVALID, Log, Log
 from legged_tendon.measurements.dropouts import describe_dropouts, fill_dropouts
 from legged_tendon.measurements.gaps import describe_gaps, gap_starts
 from legged_tendon.measurements.joint_order import to_robot_order
+from legged_tendon.measurements.repeats import drop_repeated_samples
 from legged_tendon.sysid.metrics import robust_sigma
 from legged_tendon.sysid.phases import phase_labels
 
@@ -205,6 +206,7 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
         LogError: the log is malformed, lacks a needed channel, or does not fit the robot.
     """
     src = source or str(log.meta.get("source", "log"))
+    log, repeats = drop_repeated_samples(log)  # a logger that wrote a sample twice
     raw_log = log
     log, dropped = fill_dropouts(log, src)  # NaN/inf samples: interpolated here, left out of the fit below
     validate_log(log, required=list(REQUIRED), source=src)
@@ -234,7 +236,9 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
             config = replace(config, velocity="logged")
     elif config.velocity is None:
         config = replace(config, velocity="offline")
-    warnings = ([note] if note else []) + unit_warnings(log, params, raw, src)
+    warnings = ([note] if note else []) + ([f"{src}: {repeats} repeated sample(s) (the time and every value of the "
+                                            "sample before) left out"] if repeats else [])
+    warnings += unit_warnings(log, params, raw, src)
     tau_m_raw = log["tau_m"] if "tau_m" in log else np.clip(raw["tau_cmd"], -params.peak_torque.max(),
                                                              params.peak_torque.max())
     tau_prev = np.vstack([tau_m_raw[:1], tau_m_raw[:-1]])

@@ -23,6 +23,7 @@ from legged_tendon.assets.actuator_params import ActuatorParams, load_actuator_p
 from legged_tendon.assets.robot_params import robot_dir
 from legged_tendon.measurements import Log, LogError, read_log, validate_log
 from legged_tendon.measurements.dropouts import fill_dropouts
+from legged_tendon.measurements.repeats import drop_repeated_samples
 from legged_tendon.sysid import plots
 from legged_tendon.sysid.compare import CompareResult
 from legged_tendon.sysid.data import REQUIRED, ReplayConfig
@@ -82,7 +83,8 @@ def load_topic_map(path: str | Path) -> tuple[dict, list[str] | None]:
 def read_replay_log(path: str | Path, topic_map: str | Path | None = None) -> Log:
     """Read a log for the actuator-domain replay (LogError with a one-line reason); an .mcap file needs a
     ``topic_map`` file (see :func:`load_topic_map`), whose ``joint_names`` replace the log's. NaN/inf
-    samples are kept as they are (``measurements.dropouts``: the replay fills them and leaves them out)."""
+    samples and repeated samples are kept as they are (``measurements.dropouts``, ``measurements.repeats``:
+    the replay fills the first and leaves both out)."""
     if topic_map is None:
         if Path(path).suffix == ".mcap":
             raise LogError(f"{path}: an MCAP log needs a topic map (--topic-map FILE: channel -> topic/field, "
@@ -96,7 +98,8 @@ def read_replay_log(path: str | Path, topic_map: str | Path | None = None) -> Lo
                 raise LogError(f"{topic_map}: {len(names)} joint_names for a log of {log.num_joints} joints")
             log = Log(log.channels, {**log.meta, "joint_names": list(names)})
     # NaN/inf samples (dropouts) are allowed: the replay fills them and leaves them out (sysid.data.prepare)
-    validate_log(fill_dropouts(log, str(path))[0], required=list(REQUIRED), source=str(path))
+    # and repeated samples (the time and every value of the sample before: a logger that wrote one twice)
+    validate_log(fill_dropouts(drop_repeated_samples(log)[0], str(path))[0], required=list(REQUIRED), source=str(path))
     return log
 
 
