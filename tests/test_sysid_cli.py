@@ -90,6 +90,9 @@ def test_report(log_path, tmp_path, capsys):
     (["generate", "--effect", "delay", "--joint", "a", "--joint", "b", "--out", "x.npz"], "one per --effect"),
     (["generate", "--effect", "delay", "--effect-params", "d=9", "--out", "{tmp}/x.npz"], "outside its physical bounds"),
     (["report", "--log", "{log}", "--out", "{tmp}/r", "--max-effects", "0"], "--max-effects must be >= 1"),
+    (["compare", "--log", "{log}", "--start", "5"], "--start 5 s is at or past the log's end (4.998 s"),
+    (["compare", "--log", "{log}", "--start", "2", "--end", "1"], "--end 1 s must be after --start 2 s"),
+    (["diagnose", "--log", "{log}", "--end", "-1"], "--end -1.0: expected seconds >= 0"),
 ])
 def test_one_line_errors(argv, msg, log_path, tmp_path, capsys):
     argv = [a.replace("{log}", str(log_path)).replace("{tmp}", str(tmp_path)) for a in argv]
@@ -167,6 +170,22 @@ def test_a_gap_in_time_is_a_warning(tmp_path, log_path, capsys):
     rc, out, err = _run(["compare", "--log", str(path)], capsys)
     assert rc == 0 and "fit%" in out
     assert "warning: " in err and "1 gap(s) in time (longest 0.502 s" in err and "left out of the fit" in err
+
+
+def test_a_window_of_the_log_is_what_is_compared(tmp_path, log_path, capsys):
+    from legged_tendon.measurements import write_log
+
+    log = read_log(log_path)
+    t0 = 1.7e9  # an epoch time base: the window is in seconds after the first sample
+    path = write_log(log.with_channels({"time": log.time + t0}), tmp_path / "epoch.npz")
+    part = write_log(log.slice(1.0, 4.0), tmp_path / "part.npz")
+    rc, windowed, _ = _run(["compare", "--log", str(path), "--start", "1", "--end", "4", "--json",
+                            str(tmp_path / "w.json")], capsys)
+    assert rc == 0
+    rc, cut, _ = _run(["compare", "--log", str(part), "--json", str(tmp_path / "p.json")], capsys)
+    assert rc == 0 and windowed == cut  # the same 3 s, whether cut by the option or in the file
+    rc, whole, _ = _run(["compare", "--log", str(log_path)], capsys)
+    assert whole != windowed
 
 
 def test_usage_errors_exit_2(capsys):

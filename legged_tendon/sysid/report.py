@@ -80,11 +80,32 @@ def load_topic_map(path: str | Path) -> tuple[dict, list[str] | None]:
     return {k: v for k, v in channels.items() if k != "joint_names"}, names
 
 
-def read_replay_log(path: str | Path, topic_map: str | Path | None = None) -> Log:
+def select_window(log: Log, start: float | None, end: float | None, source: str = "") -> Log:
+    """The samples from ``start`` to ``end`` s after the log's first sample (None: its start / end); LogError
+    (one line, naming the option) for a window outside the log or an empty one."""
+    if start is None and end is None:
+        return log
+    src = source or str(log.meta.get("source", "log"))
+    t = log.channels["time"]
+    span = float(t[-1] - t[0])
+    for name, v in (("--start", start), ("--end", end)):
+        if v is not None and not (np.isfinite(v) and v >= 0):
+            raise LogError(f"{src}: {name} {v}: expected seconds >= 0 from the log's first sample")
+    if start is not None and start >= span:
+        raise LogError(f"{src}: --start {start:g} s is at or past the log's end ({span:.6g} s after its first sample)")
+    if start is not None and end is not None and end <= start:
+        raise LogError(f"{src}: --end {end:g} s must be after --start {start:g} s")
+    t0 = float(t[0])
+    return log.slice(None if start is None else t0 + start, None if end is None else t0 + end)
+
+
+def read_replay_log(path: str | Path, topic_map: str | Path | None = None, start: float | None = None,
+                    end: float | None = None) -> Log:
     """Read a log for the actuator-domain replay (LogError with a one-line reason); an .mcap file needs a
     ``topic_map`` file (see :func:`load_topic_map`), whose ``joint_names`` replace the log's. NaN/inf
     samples and repeated samples are kept as they are (``measurements.dropouts``, ``measurements.repeats``:
-    the replay fills the first and leaves both out)."""
+    the replay fills the first and leaves both out). ``start`` / ``end``: the window of the log
+    to use, s after its first sample (:func:`select_window`)."""
     if topic_map is None:
         if Path(path).suffix == ".mcap":
             raise LogError(f"{path}: an MCAP log needs a topic map (--topic-map FILE: channel -> topic/field, "
@@ -97,6 +118,7 @@ def read_replay_log(path: str | Path, topic_map: str | Path | None = None) -> Lo
             if len(names) != log.num_joints:
                 raise LogError(f"{topic_map}: {len(names)} joint_names for a log of {log.num_joints} joints")
             log = Log(log.channels, {**log.meta, "joint_names": list(names)})
+    log = select_window(log, start, end, str(path))
     # NaN/inf samples (dropouts) are allowed: the replay fills them and leaves them out (sysid.data.prepare)
     # and repeated samples (the time and every value of the sample before: a logger that wrote one twice)
     validate_log(fill_dropouts(drop_repeated_samples(log)[0], str(path))[0], required=list(REQUIRED), source=str(path))
@@ -192,7 +214,8 @@ def _worst_column(res: CompareResult) -> tuple[str, int]:
 def run_report(log_path: str | Path, robot: str, out_dir: str | Path, *, params_path: str | Path | None = None,
                config: ReplayConfig | None = None, max_effects: int | None = None, alpha: float = 0.01,
                progress: Callable[[str], None] | None = None, overwrite: bool = False, strategy: str = "single",
-               topic_map: str | Path | None = None) -> ReportResult:
+               topic_map: str | Path | None = None, window: tuple[float | None, float | None] = (None, None)
+               ) -> ReportResult:
     """Run the whole loop on a log and write the report; see the module doc."""
     t_start = time.perf_counter()
     config = config or ReplayConfig()
@@ -202,7 +225,7 @@ def run_report(log_path: str | Path, robot: str, out_dir: str | Path, *, params_
         raise FileExistsError(f"output folder {out} is not empty (pass --overwrite to reuse it)")
     out.mkdir(parents=True, exist_ok=True)
     say(f"reading {log_path}")
-    log = read_replay_log(log_path, topic_map)
+    log = read_replay_log(log_path, topic_map, *window)
     params = load_params(robot, params_path)
     if log.meta.get("robot") != robot:
         say(f"note: log robot {log.meta.get('robot')!r} differs from --robot {robot!r}")

@@ -53,6 +53,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--backend", choices=("actuator", "newton"), required=True)
     ap.add_argument("--log", required=True, help="log with q, qd, base_pos, base_quat, base_lin_vel, base_ang_vel "
                     "and q_target (P mode) or tau_cmd (T mode)")
+    ap.add_argument("--start", type=float, default=None, metavar="S",
+                    help="use the log from S seconds after its first sample (default: its start)")
+    ap.add_argument("--end", type=float, default=None, metavar="S",
+                    help="use the log up to S seconds after its first sample (default: its end)")
     ap.add_argument("--k", type=int, default=20, help="samples per shooting window")
     ap.add_argument("--task", default=None, help="task config for chain and physics (default: the log's task)")
     ap.add_argument("--params", default=None, help="actuator parameter file (default: the task robot's)")
@@ -87,11 +91,12 @@ def main(argv: list[str]) -> int:
     from legged_tendon.sysid.compare import compare_prediction
     from legged_tendon.sysid.newton.backend import NewtonBackend, ShootingConfig
     from legged_tendon.sysid.newton.candidates import describe
+    from legged_tendon.sysid.report import select_window
 
     try:
         cfg = ShootingConfig(k=args.k, task=args.task, control_type=args.control_type,
                              command_timing=args.command_timing, device=args.device)
-        log = read_log(args.log)
+        log = select_window(read_log(args.log, validate=False), args.start, args.end, args.log)  # checked by the replay
         params = load_actuator_params(args.params) if args.params else None
         backend = NewtonBackend(args.candidate or [{}], cfg, params)
         res = backend.result(log, source=args.log)
