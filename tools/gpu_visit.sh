@@ -17,7 +17,7 @@
 #             beside the next phase
 #   exp       experiments: 3 tasks x 5 seeds, 4096 envs, close the loop unless EXP_CL=0 (EXP_ARGS adds/overrides arguments)
 # Variables: ROOT (default /root/lt), BENCH_ARGS (e.g. --no_graph), TTJ_S, EXP_ITERS, EXP_JOBS, EXP_CL_ITERS,
-#   REPLAY_DEFAULT=0 (bench: only the 2000 x 256 replay), EXP_CL=0 (no close loop),
+#   REPLAY_DEFAULT=0 (bench: only the 2000 x 256 replay), BENCH_KERNELS=0 (bench: no kernel table), EXP_CL=0 (no close loop),
 #   EXP_PARTS (a folder of finished units' parts from an earlier visit's exp.tgz: exp resumes from them).
 # The machine is returned ~30 s after a call ends, and the background phases end with it: follow a
 # 'start' with 'watch' calls back to back, and do the local work after the visit.
@@ -61,7 +61,7 @@ p_bench() {
   echo "bench_env rc=$b"  # its per-size check is the graph check (deterministic solver) when no check phase ran
   grep -q "^\[bench\] FAILED" "$ROOT/out/bench.txt" && touch "$ROOT/out/graph_bad"
   [ "${BENCH_ALL:-0}" = 1 ] || return 0
-  timeout 60 python legged_tendon/scripts/benchmark_kernels.py --device cuda:0 --envs 4096 16384; echo "kernels rc=$?"
+  [ "${BENCH_KERNELS:-1}" = 1 ] && { timeout 60 python legged_tendon/scripts/benchmark_kernels.py --device cuda:0 --envs 4096 16384; echo "kernels rc=$?"; }
   [ "${REPLAY_DEFAULT:-1}" = 1 ] && { timeout 120 python legged_tendon/scripts/benchmark_replay.py --device cuda:0; echo "replay rc=$?"; }
   timeout 240 python legged_tendon/scripts/benchmark_replay.py --device cuda:0 --samples 2000 --candidates 256 \
     --skip newton; echo "replay (2000 x 256) rc=$?"
