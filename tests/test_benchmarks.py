@@ -29,6 +29,20 @@ def test_benchmark_env_cpu_table_and_json(tmp_path, capsys):
     assert math.isnan(row["host_syncs_per_step"]) and math.isnan(row["gpu_mem_per_env_kb"])  # CUDA-only columns
 
 
+def test_benchmark_env_keeps_partial_rows_and_skips_stages(capsys):
+    seen = []
+    row = benchmark_env.bench_size("biped_jump", 4, "cpu", 2, 1, effects_file="plant_hidden_effects.toml",
+                                   skip=frozenset({"ppo"}), on_update=lambda r: seen.append(dict(r)))
+    err = capsys.readouterr().err
+    assert "4 envs: env built" in err and "effects of plant_hidden_effects.toml" in err and "PPO" not in err
+    assert "raw_s" not in seen[0] and seen[0]["envs"] == 4  # the first update: only the build
+    assert math.isfinite(seen[1]["step_rand_s"]) and "step_rand_effects_s" not in seen[1]  # headline before effects
+    assert seen[-1] == row and row["effects_count"] > 0 and math.isnan(row["ppo_samples_s"])
+    with pytest.raises(SystemExit) as exc:
+        benchmark_env.main(["--device", "cpu", "--envs", "4", "--skip", "nope"])
+    assert exc.value.code == 2 and "--skip" in capsys.readouterr().err
+
+
 def test_benchmark_env_rejects_bad_sizes(capsys):
     with pytest.raises(SystemExit) as exc:
         benchmark_env.main(["--device", "cpu", "--envs", "0"])

@@ -10,18 +10,28 @@
 #             check fails (then ttj and exp train without the post-physics graph)
 #   profile   CUDA-event phase split + kernel table at 4096 and 16384 envs (compiled; graph + eager torch)
 #   bench     benchmark_env (1024 4096 16384; its per-size graph check writes out/graph_bad on a
-#             mismatch; BENCH_ARGS="--effects plant_hidden_effects.toml" adds the plant's effects); with BENCH_ALL=1 also benchmark_kernels and benchmark_replay
+#             mismatch; BENCH_ARGS="--effects plant_hidden_effects.toml" adds the plant's effects); with
+#             BENCH_ALL=1 also benchmark_kernels and benchmark_replay
 #             (default sizes, and 2000 samples x 256 candidates for the windowed replay against the CPU)
 #   ttj       time to a jumping policy (4096 envs), every 10th checkpoint evaluated
 #   ttj_train the same training alone; it then starts ttj_eval (the untimed evaluation) in the background,
 #             beside the next phase
 #   exp       experiments: 3 tasks x 5 seeds, 4096 envs, close the loop unless EXP_CL=0 (EXP_ARGS adds/overrides arguments)
 # Variables: ROOT (default /root/lt), BENCH_ARGS (e.g. --no_graph), TTJ_S, EXP_ITERS, EXP_JOBS, EXP_CL_ITERS,
-#   REPLAY_DEFAULT=0 (bench: only the 2000 x 256 replay), BENCH_KERNELS=0 (bench: no kernel table), EXP_CL=0 (no close loop),
+#   BENCH_SKIP (stages of benchmark_env to leave out: check eager ppo effects), REPLAY_DEFAULT=0 (bench: only
+#   the 2000 x 256 replay), BENCH_KERNELS=0 (bench: no kernel table), EXP_CL=0 (no close loop),
 #   EXP_PARTS (a folder of finished units' parts from an earlier visit's exp.tgz: exp resumes from them).
+# Time: on an H100 one size of benchmark_env with every stage took over 4 min from a cold kernel cache
+# (each stage builds and compiles its own env); the headline row comes first and is kept in
+# bench_env.json as it grows, and BENCH_SKIP="check eager ppo" leaves the other stages out.
+# tomli_w: the offline bundle (../shared/tools/gpu-bundle.sh) leaves out a package whose pip-freeze name has
+# an underscore (tomli_w); copy it beside the bundle (mkdir -p .gpu/extra && cp -r .venv/lib/python3*/site-packages/tomli_w
+# .gpu/extra/) and carry .gpu/extra: this script puts it on PYTHONPATH.
 # The machine is returned ~30 s after a call ends, and the background phases end with it: follow a
 # 'start' with 'watch' calls back to back, and do the local work after the visit.
 set -u
+here=$(cd "$(dirname "$0")/.." && pwd)
+[ -d "$here/.gpu/extra" ] && export PYTHONPATH="$here/.gpu/extra${PYTHONPATH:+:$PYTHONPATH}"
 ROOT=${ROOT:-/root/lt}; mkdir -p "$ROOT/out"
 export PYTHONUNBUFFERED=1
 phase=${1:?phase}; shift || true
@@ -57,7 +67,8 @@ p_profile() {
 }
 p_bench() {
   timeout ${BENCH_S:-420} python legged_tendon/scripts/benchmark_env.py --device cuda:0 --envs ${BENCH_ENVS:-4096 16384 1024} \
-    --steps ${BENCH_STEPS:-50} --ppo_iters ${BENCH_PPO:-2} ${BENCH_ARGS:-} --json "$ROOT/out/bench_env.json"; b=$?
+    --steps ${BENCH_STEPS:-50} --ppo_iters ${BENCH_PPO:-2} ${BENCH_SKIP:+--skip $BENCH_SKIP} ${BENCH_ARGS:-} \
+    --json "$ROOT/out/bench_env.json"; b=$?
   echo "bench_env rc=$b"  # its per-size check is the graph check (deterministic solver) when no check phase ran
   grep -q "^\[bench\] FAILED" "$ROOT/out/bench.txt" && touch "$ROOT/out/graph_bad"
   [ "${BENCH_ALL:-0}" = 1 ] || return 0

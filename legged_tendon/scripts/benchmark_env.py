@@ -98,8 +98,17 @@ def raw_physics_rate(env, steps: int, moving: bool = False) -> float:
     return sec
 
 
+STAGES = ("check", "eager", "ppo", "effects")  # the optional stages of one size, in the order they run
+
+
 def bench_size(task: str, n: int, device: str, steps: int, ppo_iters: int, compile_post: bool | str = "auto",
-               graph: bool = True, check_steps: int = 20, effects_file: str | None = None) -> dict:
+               graph: bool = True, check_steps: int = 20, effects_file: str | None = None,
+               skip: frozenset[str] = frozenset(), on_update=None) -> dict:
+    """One row of the table. The headline (raw physics, env.step, time split, chain, syncs, memory) comes
+    first; then, unless in ``skip`` (see ``STAGES``): the effects' step rate, the optimised-vs-reference
+    check, the eager step and PPO. ``on_update(row)`` is called after every stage (the caller keeps partial
+    rows: a benchmark cut short still has its headline), and a progress line with the stage's wall time goes
+    to stderr."""
     import torch
     import warp as wp
 
@@ -108,6 +117,15 @@ def bench_size(task: str, n: int, device: str, steps: int, ppo_iters: int, compi
     from legged_tendon.scripts.profile_step import kernel_table, phase_split
 
     import gc
+
+    t_stage = [time.perf_counter()]
+
+    def done(stage: str) -> None:
+        now = time.perf_counter()
+        print(f"[bench] {n} envs: {stage} ({now - t_stage[0]:.1f} s)", file=sys.stderr, flush=True)
+        t_stage[0] = now
+        if on_update is not None:
+            on_update(r)
 
     gc.collect()  # the previous size's envs go before the memory baseline is read
     mem0 = torch.cuda.memory_allocated() if device.startswith("cuda") else 0
@@ -123,21 +141,7 @@ def bench_size(task: str, n: int, device: str, steps: int, ppo_iters: int, compi
     w = env.worlds
     r = {"envs": n, "device": device, "build_s": build_s, "post_graph": env.post_graph is not None,
          "compiled": env.post_compiled}
-    if r["post_graph"] or r["compiled"]:  # the optimised step must compute what the eager one computes
-        # compared in MuJoCo-Warp's deterministic mode: in the default mode two identical runs differ
-        fast_over, ref_over = pair_overrides("optimised", r["post_graph"], compile_post)
-        det = {**over, "sim.deterministic": True}
-        fast, _ = make_env(task, {**det, **fast_over}, device=device)
-        ref, _ = make_env(task, {**det, **ref_over}, device=device)
-        d = compare_envs(fast, ref, steps=check_steps)
-        r["check"] = d.format()
-        r["check_obs_diff"], r["check_done_mismatch"] = d.obs, d.dones
-        r["check_tol"] = default_tol(fast.post_graph is not None, fast.post_compiled)
-        del fast, ref
-        ref, _ = make_env(task, {**over, "sim.graph_post_physics": False, "sim.compile_post_physics": False},
-                          device=device)
-        r["step_rand_eager_s"] = _rate(lambda: ref.step(rand()), ref, steps)
-        del ref
+    done("env built")
     r["raw_s"] = raw_physics_rate(env, steps)
     r["raw_moving_s"] = raw_physics_rate(env, steps, moving=True)
     env.reset()
@@ -158,13 +162,39 @@ def bench_size(task: str, n: int, device: str, steps: int, ppo_iters: int, compi
         r["gpu_mem_per_env_kb"] = used / n / 1024
     else:
         r["gpu_mem_per_env_kb"] = float("nan")
-    r["ppo_samples_s"] = _ppo_rate(env, task, device, ppo_iters)
-    if effects_file:  # the same step with an actuator file's effects simulated
-        del env
+    r["ppo_samples_s"] = float("nan")
+    done("raw physics, env.step, time split, chain, syncs, memory")
+    if effects_file and "effects" not in skip:  # the same step with an actuator file's effects simulated
         fx, _ = make_env(task, {**over, "actuator.file": effects_file}, device=device)
         fx.reset()
         r["effects_file"], r["effects_count"] = effects_file, len(fx.chain.spec.effects)
         r["step_rand_effects_s"] = _rate(lambda: fx.step(rand()), fx, steps)
+        env.reset()
+        r["step_rand_s_beside_effects"] = _rate(lambda: env.step(rand()), env, steps)  # nominal, same moment
+        del fx
+        done(f"env.step with the effects of {effects_file}")
+    if (r["post_graph"] or r["compiled"]) and "check" not in skip:
+        # the optimised step must compute what the eager one computes; compared in MuJoCo-Warp's
+        # deterministic mode: in the default mode two identical runs differ
+        fast_over, ref_over = pair_overrides("optimised", r["post_graph"], compile_post)
+        det = {**over, "sim.deterministic": True}
+        fast, _ = make_env(task, {**det, **fast_over}, device=device)
+        ref, _ = make_env(task, {**det, **ref_over}, device=device)
+        d = compare_envs(fast, ref, steps=check_steps)
+        r["check"] = d.format()
+        r["check_obs_diff"], r["check_done_mismatch"] = d.obs, d.dones
+        r["check_tol"] = default_tol(fast.post_graph is not None, fast.post_compiled)
+        del fast, ref
+        done("optimised step checked against its reference")
+    if (r["post_graph"] or r["compiled"]) and "eager" not in skip:
+        ref, _ = make_env(task, {**over, "sim.graph_post_physics": False, "sim.compile_post_physics": False},
+                          device=device)
+        r["step_rand_eager_s"] = _rate(lambda: ref.step(rand()), ref, steps)
+        del ref
+        done("eager step")
+    if "ppo" not in skip and ppo_iters > 0:
+        r["ppo_samples_s"] = _ppo_rate(env, task, device, ppo_iters)
+        done("PPO")
     return r
 
 
@@ -212,13 +242,16 @@ def format_table(rows: list[dict]) -> str:
         if "step_rand_effects_s" in r:
             out.append(f"{r['device']} {r['envs']}: env.step (random actions) with {r['effects_file']} "
                        f"({r['effects_count']} effects simulated) {r['envs'] / r['step_rand_effects_s']:.0f} steps/s = "
-                       f"{r['step_rand_s'] / r['step_rand_effects_s']:.3f} x the nominal chain's")
+                       f"{r.get('step_rand_s_beside_effects', r['step_rand_s']) / r['step_rand_effects_s']:.3f} x the "
+                       "nominal chain's (timed one after the other)")
     for r in rows:
-        if "check" in r:
-            opt = ("graph" if r["post_graph"] else "") + (" + compile" if r["compiled"] else "")
+        opt = ("graph" if r["post_graph"] else "") + (" + compile" if r["compiled"] else "")
+        if "step_rand_eager_s" in r:
             out.append(f"{r['device']} {r['envs']}: eager env.step (random actions) {r['envs'] / r['step_rand_eager_s']:.0f}"
-                       f" steps/s; {opt.strip()} vs {'no graph' if r['post_graph'] else 'eager'} from construction "
-                       f"(deterministic solver): {r['check']}")
+                       " steps/s (no graph, no compile)")
+        if "check" in r:
+            out.append(f"{r['device']} {r['envs']}: {opt.strip()} vs {'no graph' if r['post_graph'] else 'eager'} from "
+                       f"construction (deterministic solver): {r['check']}")
     return "\n".join(out)
 
 
@@ -253,6 +286,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="run the post-physics step without its torch CUDA graph (captured by default on CUDA)")
     ap.add_argument("--effects", default=None, metavar="FILE",
                     help="also time env.step with this actuator file's effects simulated (e.g. plant_hidden_effects.toml)")
+    ap.add_argument("--skip", nargs="+", default=[], choices=STAGES, metavar="STAGE",
+                    help=f"leave out optional stages of each size ({', '.join(STAGES)}): e.g. the check when "
+                         "check_step.py ran, for a shorter run")
     ap.add_argument("--tol", type=float, default=None,
                     help="allowed max |obs diff| of the optimised step against its reference (default 1e-5 for graph vs no "
                          "graph, 1e-3 for compiled vs eager); beyond it "
@@ -260,16 +296,22 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if any(n < 1 for n in args.envs) or args.steps < 1:
         ap.error("--envs and --steps must be >= 1")
-    rows = []
+    rows: list[dict] = []
+
+    def keep(row: dict) -> None:  # the rows so far, the current one partial: a run cut short keeps them
+        if args.json:
+            with open(args.json + ".tmp", "w") as f:
+                json.dump(rows[:-1] + [dict(row)], f, indent=2)
+            os.replace(args.json + ".tmp", args.json)
+
     for n in args.envs:
         print(f"[bench] {args.task} envs={n} device={args.device} ...", file=sys.stderr, flush=True)
-        rows.append(bench_size(args.task, n, args.device, args.steps, args.ppo_iters,
-                               {"auto": "auto", "on": True, "off": False}[args.compile], not args.no_graph,
-                               effects_file=args.effects))
+        rows.append({})
+        rows[-1] = bench_size(args.task, n, args.device, args.steps, args.ppo_iters,
+                              {"auto": "auto", "on": True, "off": False}[args.compile], not args.no_graph,
+                              effects_file=args.effects, skip=frozenset(args.skip), on_update=keep)
+        keep(rows[-1])
         print(format_table(rows[-1:]), flush=True)  # each size as soon as it is measured
-        if args.json:
-            with open(args.json, "w") as f:
-                json.dump(rows, f, indent=2)
     print(format_table(rows))
     if bad := check_failures(rows, args.tol):
         print("[bench] FAILED: the optimised env.step differs from the eager step: " + "; ".join(bad), file=sys.stderr)
