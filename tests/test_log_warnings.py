@@ -54,3 +54,14 @@ def test_a_motor_angle_in_degrees_is_named(log, params):
     m[:, j] = np.degrees(m[:, j])
     ws = _warnings(log, params, m_pos=m)
     assert any("m_pos of left_hip_roll is" in w and "degrees" in w for w in ws), ws
+
+
+def test_a_log_without_joint_torque_says_what_it_cannot_see(params):
+    from legged_tendon.measurements import Log
+
+    log = generate(params, load_robot_params(ROBOT_TOML), [],
+                   GeneratorConfig(excitation=ExcitationConfig(duration=2.0, rate_hz=200.0), seed=2))
+    assert not any("tau_j" in w for w in prepare(log, params).warnings)
+    no_tj = Log({k: v for k, v in log.channels.items() if k != "tau_j"}, log.meta)
+    (w,) = [w for w in prepare(no_tj, params).warnings if "no joint-torque channel" in w]
+    assert "joint friction" in w and "--backend newton" in w

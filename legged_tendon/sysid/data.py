@@ -239,6 +239,11 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
     warnings = ([note] if note else []) + ([f"{src}: {repeats} repeated sample(s) (the time and every value of the "
                                             "sample before) left out"] if repeats else [])
     warnings += unit_warnings(log, params, raw, src)
+    if "tau_j" not in log:
+        warnings.append(f"{src}: no joint-torque channel (tau_j): a torque lost on the joint side (joint friction, "
+                        "a dead zone, a torque periodic in the joint angle) does not change the motor torque tau_m "
+                        "that this replay compares; it shows in the motion (workbench.py compare --backend newton, "
+                        "on a log with the base states)")
     tau_m_raw = log["tau_m"] if "tau_m" in log else np.clip(raw["tau_cmd"], -params.peak_torque.max(),
                                                              params.peak_torque.max())
     tau_prev = np.vstack([tau_m_raw[:1], tau_m_raw[:-1]])
