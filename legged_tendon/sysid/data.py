@@ -43,8 +43,7 @@ from legged_tendon.actuator.numpy_chain import (
 )
 from legged_tendon.assets.actuator_params import ActuatorParams
 from legged_tendon.kernels.transmission_ref import joint_to_motor_pos
-from legged_tendon.assets.robot_params import JOINT_NAMES, LEG_NAMES
-from legged_tendon.measurements import CTRL_Q, CTRL_QD, REPLAY_INVALID, Log, LogError, validate_log
+from legged_tendon.measurements import BIPED_JOINT_NAMES, CTRL_Q, CTRL_QD, REPLAY_INVALID, Log, LogError, validate_log
 from legged_tendon.measurements.dropouts import describe_dropouts, fill_dropouts
 from legged_tendon.measurements.gaps import describe_gaps, gap_starts
 from legged_tendon.measurements.joint_order import to_robot_order
@@ -191,12 +190,20 @@ def _elastic(log: Log, cfg: ReplayConfig) -> str:
     return conv
 
 
+def _around(first: np.ndarray, last: np.ndarray, before: int, after: int, T: int) -> np.ndarray:
+    """(T,) mask of samples ``first[k] - before`` up to ``last[k] + after`` (exclusive) for every event k."""
+    cut = np.zeros(T, dtype=bool)
+    for a, b in zip(first, last):
+        cut[max(0, a - before): b + after] = True
+    return cut
+
+
 def robot_joint_names(params: ActuatorParams) -> tuple[str, ...] | None:
-    """The robot's joint names in its order for ``params``: the biped's (``assets.robot_params``) when the file
-    has its joints per leg; None for another robot (its logs are taken in column order)."""
-    if params.joints_per_leg != len(JOINT_NAMES):
+    """The robot's joint names in its order for ``params``: the biped's (``measurements.BIPED_JOINT_NAMES``) when
+    the file has its joints per leg; None for another robot (its logs are taken in column order)."""
+    if len(BIPED_JOINT_NAMES) != 2 * params.joints_per_leg:
         return None
-    return tuple(f"{side}_{j}" for side in LEG_NAMES for j in JOINT_NAMES)
+    return BIPED_JOINT_NAMES
 
 
 def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfig(), source: str = "") -> ReplayData:
@@ -274,22 +281,18 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
         valid[T - n:] = False
     if REPLAY_INVALID in log:
         valid &= log[REPLAY_INVALID][:, 0] < 0.5
+    # around a gap or a dropout: half the velocity filter's window before, the settle time after
+    before = int(np.ceil(0.5 * config.sg_window_s / dt)) if config.velocity == "offline" else 0
+    after = int(np.ceil(config.gap_settle_s / dt))
     gaps = gap_starts(log.time, log.rate_hz)
     if gaps.size:
-        before = int(np.ceil(0.5 * config.sg_window_s / dt)) if config.velocity == "offline" else 0
-        after = int(np.ceil(config.gap_settle_s / dt))
-        cut = np.zeros(T, dtype=bool)
-        for i in gaps:
-            cut[max(0, i - before): i + after] = True
+        cut = _around(gaps, gaps, before, after, T)
         warnings.append(f"{src}: {describe_gaps(log.time, gaps)}: {int((cut & valid).sum())} samples around them "
                         f"left out of the fit (the replay runs across a gap as if the log were contiguous)")
         valid &= ~cut
     if dropped.any():
-        before = int(np.ceil(0.5 * config.sg_window_s / dt)) if config.velocity == "offline" else 0
-        after = int(np.ceil(config.gap_settle_s / dt))
-        cut = np.zeros(T, dtype=bool)
-        for i in np.flatnonzero(dropped):
-            cut[max(0, i - before): i + 1 + after] = True
+        rows = np.flatnonzero(dropped)
+        cut = _around(rows, rows + 1, before, after, T)
         warnings.append(f"{describe_dropouts(raw_log, dropped, src)}: filled by interpolation for the replay; "
                         f"{int((cut & valid).sum())} samples around them left out of the fit")
         valid &= ~cut
