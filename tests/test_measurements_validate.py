@@ -479,7 +479,7 @@ def test_parquet_truncated_and_structure(tmp_path):
     p3 = tmp_path / "null.parquet"
     tab = pa.table({"time": [0.0, 0.02, 0.04], "x_a": [1.0, None, 2.0]})
     pq.write_table(tab.replace_schema_metadata({b"legged_tendon_meta": _meta_json().encode()}), p3)
-    _read_raises(p3, "column 'x_a' row 1 is null")
+    _read_raises(p3, "channel 'x_a' sample 1 (0, t = 0.02 s) is nan")  # a null is a dropout, as in a CSV (read validated: an error)
     p4 = tmp_path / "text.parquet"
     tab = pa.table({"time": [0.0, 0.02], "x_a": ["a", "b"]})
     pq.write_table(tab.replace_schema_metadata({b"legged_tendon_meta": _meta_json().encode()}), p4)

@@ -3,6 +3,10 @@ with Python's shortest round-trip float repr (so a round trip is exact), ``\\n``
 row, the last one included), UTF-8. Reading: a last row without its line end may be a file cut inside its
 last value (``37.31`` cut to ``3`` still parses), so it is left out with a :class:`LogWarning` naming the
 line (the file itself is never changed); a file whose only data row has no line end is refused.
+The reader also takes what other loggers and spreadsheets write: a UTF-8 byte-order mark, comment lines
+starting with ``#`` before the header (skipped), names and values in double quotes (``"time","0.5"``), and
+a comma after every row's last value (an empty last column, dropped when every row has it and the header
+ends in an empty name or has one name fewer; a last row cut short is still an error).
 The metadata lives in the JSON sidecar ``<file>.meta.json`` next to the CSV.
 """
 
@@ -58,25 +62,59 @@ def _warn_cut(path: Path, lineno: int, last_value: str, rows_read: int) -> None:
                   stacklevel=5)  # the caller of read_log
 
 
-def _parse_fast(body: list[str], ncol: int) -> np.ndarray | None:
+def _unquote(cell: str) -> str:
+    """``cell`` without surrounding blanks and one pair of surrounding double quotes (``"0.5"`` -> ``0.5``)."""
+    c = cell.strip()
+    if len(c) >= 2 and c[0] == '"' and c[-1] == '"':
+        c = c[1:-1].strip()
+    return c
+
+
+def _ends_empty(line: str) -> bool:
+    """Whether the row's last field is empty (the row ends in a separator)."""
+    return line.rstrip(" \t").endswith(",")
+
+
+def _trailing_column(header: list[str], body: list[str]) -> bool:
+    """Whether the rows carry an empty last column to drop: a comma after every row's last value (the
+    logger's habit, not a cut file) while the header ends in an empty name or has one name fewer. Only the
+    first data row is looked at unless it fits (so a regular file costs nothing)."""
+    if not body or not _ends_empty(body[0]):
+        return False
+    if header[-1] != "" and body[0].count(",") != len(header):  # neither 'a,b,' nor one more field than 'a,b'
+        return False
+    return all(_ends_empty(line) for line in body)
+
+
+def _drop_trailing(line: str) -> str:
+    """The row without its last (empty) field."""
+    return line[: line.rstrip(" \t").rfind(",")]
+
+
+def _parse_fast(body: list[str], ncol: int, trailing: bool = False) -> np.ndarray | None:
     """The rows parsed by ``pyarrow.csv`` (several times faster than splitting in Python), or None if it refuses
-    them (then ``_parse_rows`` finds and names the problem). An empty cell is NaN (a missing reading); blank
+    them (then ``_parse_rows`` finds and names the problem). An empty cell (or ``""``) is NaN (a missing
+    reading); quoted numbers are numbers; ``trailing``: every row has one more, empty, field (not read). Blank
     lines and a last row ending in an empty cell (a cut file?) are left to ``_parse_rows``."""
-    if not body or not body[-1].split(",")[-1].strip() or not all(line.strip() for line in body):
+    if not body or not all(line.strip() for line in body):
+        return None
+    last = _drop_trailing(body[-1]) if trailing else body[-1]
+    if not _unquote(last.rsplit(",", 1)[-1]):
         return None
     try:
         import pyarrow as pa
         import pyarrow.csv as pacsv
     except ImportError:  # pragma: no cover - pyarrow is a dependency
         return None
-    names = [f"c{j}" for j in range(ncol)]
+    names = [f"c{j}" for j in range(ncol + int(trailing))]
     try:
         table = pacsv.read_csv(
             pa.py_buffer("\n".join(body).encode("utf-8") + b"\n"),
             read_options=pacsv.ReadOptions(column_names=names),
             parse_options=pacsv.ParseOptions(ignore_empty_lines=False, newlines_in_values=False),
-            convert_options=pacsv.ConvertOptions(column_types={n: pa.float64() for n in names}, null_values=[""],
-                                                 strings_can_be_null=False, quoted_strings_can_be_null=False))
+            convert_options=pacsv.ConvertOptions(column_types={n: pa.float64() for n in names[:ncol]},
+                                                 include_columns=names[:ncol], null_values=[""],
+                                                 strings_can_be_null=False, quoted_strings_can_be_null=True))
     except (pa.ArrowInvalid, pa.ArrowTypeError):
         return None
     if table.num_rows != len(body):
@@ -85,25 +123,28 @@ def _parse_fast(body: list[str], ncol: int) -> np.ndarray | None:
     return np.column_stack(cols) if ncol else np.zeros((len(body), 0))
 
 
-def _parse_rows(lines: list[str], ncol: int, path: Path, ends_with_newline: bool = True) -> np.ndarray:
+def _parse_rows(lines: list[str], ncol: int, path: Path, ends_with_newline: bool = True, first: int = 2) -> np.ndarray:
     """Rows of numbers; LogError naming the line for short/long rows or non-numbers, and for a last row
     without its line end (a file cut inside its last value: ``37.31`` cut to ``3`` would parse). An empty
-    cell elsewhere is NaN (a missing reading: ``measurements.dropouts``)."""
+    cell (or ``""``) elsewhere is NaN (a missing reading: ``measurements.dropouts``); values may be quoted.
+    ``first``: the file's line number of ``lines[0]`` (the header's plus one)."""
     rows = []
-    last = len(lines)  # line numbers: header is line 1, data starts at line 2
+    last = len(lines)
     for k, line in enumerate(lines):
         cells = line.split(",")
+        if '"' in line:
+            cells = [_unquote(c) for c in cells]
+        lineno = k + first
         if len(cells) != ncol:
-            lineno = k + 2
             if not line.strip():
                 raise LogError(f"{path}: line {lineno} is empty (blank lines are not allowed inside the data)")
             if k == last - 1 and len(cells) < ncol:
                 raise LogError(f"{path}: truncated file: last row (line {lineno}) has {len(cells)} of {ncol} values")
             raise LogError(f"{path}: line {lineno} has {len(cells)} values, the header has {ncol}")
         if k == last - 1 and not cells[-1].strip():
-            raise LogError(f"{path}: truncated file: last row (line {k + 2}) ends in an empty value")
+            raise LogError(f"{path}: truncated file: last row (line {lineno}) ends in an empty value")
         if k == last - 1 and not ends_with_newline:
-            _warn_cut(path, k + 2, cells[-1], len(rows))
+            _warn_cut(path, lineno, cells[-1], len(rows))
             break
         rows.append([c if c.strip() else "nan" for c in cells])
     if not rows:
@@ -116,7 +157,8 @@ def _parse_rows(lines: list[str], ncol: int, path: Path, ends_with_newline: bool
                 try:
                     float(cell)
                 except ValueError:
-                    raise LogError(f"{path}: line {k + 2} column {j + 1}: {cell.strip()!r} is not a number") from None
+                    raise LogError(f"{path}: line {k + first} column {j + 1}: {cell.strip()!r} "
+                                   "is not a number") from None
         raise
 
 
@@ -125,7 +167,7 @@ def read_csv(path: Path) -> Log:
     meta = read_meta_sidecar(path)
     joint_names = require_joint_names(meta, str(sidecar_path(path)))  # names the per-joint columns
     try:
-        text = path.read_bytes().decode("utf-8")
+        text = path.read_bytes().decode("utf-8-sig")  # a byte-order mark (spreadsheets, Windows tools) is not data
     except UnicodeDecodeError as exc:
         raise LogError(f"{path}: not a UTF-8 text file ({exc})") from None
     text = text.replace("\r\n", "\n")
@@ -133,18 +175,28 @@ def read_csv(path: Path) -> Log:
     lines = text.split("\n")
     while lines and not lines[-1].strip():
         lines.pop()  # the trailing newline(s)
-    if not lines:
-        raise LogError(f"{path}: no header row (empty file; truncated?)")
-    if "," not in lines[0]:
+    h = 0  # index of the header line: after the leading '#' comment lines
+    while h < len(lines) and lines[h].lstrip().startswith("#"):
+        h += 1
+    if h == len(lines):
+        raise LogError(f"{path}: no header row (empty file{' but for comment lines' if h else ''}; truncated?)")
+    head = lines[h]
+    if "," not in head:
         for sep, name in ((";", "semicolons"), ("\t", "tabs"), (" ", "spaces")):
-            if sep in lines[0].strip():
+            if sep in head.strip():
                 raise LogError(f"{path}: the header's columns are separated by {name}; this reader expects commas "
                                "(e.g. a spreadsheet's 'CSV (comma delimited)' export)")
-    header = [c.strip() for c in lines[0].split(",")]
+    header = [_unquote(c) for c in head.split(",")]
+    body = lines[h + 1:]
+    trailing = _trailing_column(header, body)
+    ncol = len(header) - int(trailing and header[-1] == "")
+    header = header[:ncol]
     # the fast parser for a well-formed file; the exact checks (and their messages) otherwise, and for a file
     # whose last row has no line end (rare: _parse_rows decides about that row)
-    data = _parse_fast(lines[1:], len(header)) if ends_with_newline and len(lines) > 2 else None
+    data = _parse_fast(body, ncol, trailing) if ends_with_newline and len(body) > 1 else None
     if data is None:
-        data = _parse_rows(lines[1:], len(header), path, ends_with_newline)
-    cols = [data[:, j] for j in range(len(header))]
+        if trailing:
+            body = [_drop_trailing(line) for line in body]
+        data = _parse_rows(body, ncol, path, ends_with_newline, first=h + 2)
+    cols = [data[:, j] for j in range(ncol)]
     return build_log(unflatten(header, cols, joint_names, str(path)), meta, path)

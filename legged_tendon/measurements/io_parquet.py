@@ -1,5 +1,8 @@
 """Parquet layout: the flat columns of :mod:`columns` (float64, one per scalar, ``time`` first) and
-the metadata JSON in the schema metadata under the key ``b"legged_tendon_meta"``."""
+the metadata JSON in the schema metadata under the key ``b"legged_tendon_meta"``.
+
+Reading: float, integer and boolean columns are read as float64; a null cell is NaN, as an empty CSV cell
+(a missing reading: ``measurements.dropouts`` fills it for the replay, ``validate_log`` refuses it)."""
 
 from __future__ import annotations
 
@@ -26,8 +29,16 @@ def write_parquet(log: Log, tmp: Path, meta: dict, src: str) -> None:
     pq.write_table(table, tmp)
 
 
+def _as_float64(col: pa.ChunkedArray) -> np.ndarray:
+    """A numeric (or all-null) column as float64; a null is NaN (integers and booleans too: 0/1, NaN where null)."""
+    if not col.null_count:
+        return col.to_numpy().astype(np.float64, copy=False)
+    return col.cast(pa.float64(), safe=False).fill_null(float("nan")).to_numpy().astype(np.float64, copy=False)
+
+
 def read_parquet(path: Path) -> Log:
-    """Read a Parquet log; LogError for unreadable files, missing metadata, nulls or non-numeric columns."""
+    """Read a Parquet log; LogError for unreadable files, missing metadata or non-numeric columns (a null
+    reads as NaN, a missing reading, like an empty CSV cell)."""
     try:
         table = pq.read_table(path, memory_map=False)
     except Exception as exc:  # noqa: BLE001 - ArrowInvalid for truncated/non-Parquet files
@@ -39,10 +50,8 @@ def read_parquet(path: Path) -> Log:
     joint_names = require_joint_names(meta, str(path))
     cols = []
     for name, col in zip(table.column_names, table.columns):
-        if not (pa.types.is_floating(col.type) or pa.types.is_integer(col.type) or pa.types.is_boolean(col.type)):
+        if not (pa.types.is_floating(col.type) or pa.types.is_integer(col.type) or pa.types.is_boolean(col.type)
+                or pa.types.is_null(col.type)):  # a column of nulls only: all NaN
             raise LogError(f"{path}: column {name!r} has non-numeric type {col.type}")
-        if col.null_count:
-            first = int(np.flatnonzero(col.is_null().to_numpy(zero_copy_only=False))[0])
-            raise LogError(f"{path}: column {name!r} row {first} is null (missing value)")
-        cols.append(col.to_numpy().astype(np.float64, copy=False))
+        cols.append(_as_float64(col))
     return build_log(unflatten(list(table.column_names), cols, joint_names, str(path)), meta, path)

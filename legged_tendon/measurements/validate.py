@@ -170,6 +170,25 @@ def _check_finite(log: Log, src: str) -> None:
         raise LogError(f"{src}: channel {name!r}{_where(log, name, i, j)} is {value} (NaN/inf not allowed)")
 
 
+def _float32_time_hint(t: np.ndarray, i: int, rate_hz: float) -> str:
+    """``"; time looks like float32 ..."`` when the duplicated stamp ``t[i]`` (s) is explained by float32 storage,
+    else ``""``: every stamp is exactly a float32 value (so a float32 time axis read into float64, whose
+    steps are 0 or multiples of float32's spacing) and float32's resolution at ``|t[i]|`` is coarser than
+    the sample period 1 / ``rate_hz`` (Hz), so consecutive samples must collide (e.g. Unix-epoch seconds)."""
+    if t[i] != t[i - 1]:
+        return ""  # float32 rounding keeps the order: a decreasing time is not its doing
+    with np.errstate(over="ignore"):  # beyond float32's range: inf, not equal, no hint
+        if not np.array_equal(t.astype(np.float32).astype(np.float64), t):
+            return ""
+    res = float(np.spacing(np.float32(abs(t[i]))))  # s between adjacent float32 values at |t[i]|
+    if res * rate_hz <= 1.0:
+        return ""
+    mantissa, _, exp = f"{abs(t[i]):.2g}".partition("e")
+    mag = f"{mantissa}e{int(exp)}" if exp else mantissa
+    return (f"; time looks like float32 at {mag} s (resolution {res:.3g} s): store time as float64 or relative "
+            "to the log's start")
+
+
 def _check_time(log: Log, src: str) -> None:
     t = log.channels["time"]
     if t.shape[0] < 2:
@@ -179,8 +198,9 @@ def _check_time(log: Log, src: str) -> None:
     if bad.size:
         i = int(bad[0]) + 1
         kind = "duplicated" if dt[i - 1] == 0 else "decreasing (non-monotonic)"
+        hint = _float32_time_hint(t, i, float(log.meta["rate_hz"]))
         raise LogError(f"{src}: channel 'time' sample {i}: {kind} time {t[i]:.9g} s after {t[i - 1]:.9g} s "
-                       "(time must be strictly increasing)")
+                       f"(time must be strictly increasing){hint}")
     rate = float(log.meta["rate_hz"])
     med = float(np.median(dt))
     off = abs(med * rate - 1.0)
@@ -201,7 +221,16 @@ def _check_plausible(log: Log, src: str) -> None:
         if over.any():
             i, j = (int(k) for k in np.argwhere(over)[0])
             per_s = spec.unit.endswith("/s")
-            hint = "degrees/s given instead of rad/s?" if per_s else "degrees given instead of radians?"
+            # whole numbers (more than two values: 45 everywhere, or 0 and one 45, says nothing of a resolution) are
+            # encoder counts; beyond twice what degrees would give, counts or scaled degrees; else degrees
+            raw = "encoder counts" if spec.width == "D" else "raw sensor counts"  # joint encoders / an IMU
+            deg, rad = ("degrees/s", "rad/s") if per_s else ("degrees", "radians")
+            if bool(np.all(arr == np.round(arr))) and np.unique(arr).size > 2:
+                hint = f"{raw}{'/s' if per_s else ''} given instead of {rad}?"
+            elif float(np.max(np.abs(arr))) > 2.0 * math.degrees(spec.max_abs):
+                hint = f"{raw}{'/s' if per_s else ''} or {deg} given instead of {rad}?"
+            else:
+                hint = f"{deg} given instead of {rad}?"
             bound = f"{spec.max_abs:g} {spec.unit}" if per_s else f"2*pi {spec.unit}"
             raise LogError(f"{src}: channel {name!r}{_where(log, name, i, j)} = {arr[i, j]:.6g}: "
                            f"|value| > {bound}, implausible ({hint})")
