@@ -54,6 +54,25 @@ def test_typos_partial_legs_and_foreign_names():
         to_robot_order(foreign, ROBOT, 2, strict=True)
 
 
+def test_a_namespace_in_front_of_the_names_is_matched_by_the_ending():
+    lg = _log(["robot/r_b", "robot/l_a", "robot/r_a", "robot/l_b"])
+    out, note = to_robot_order(lg, ROBOT, 2, "run.csv")
+    assert out.joint_names == list(ROBOT) and "matched to the robot's by their ending" in note
+    assert out["q"][0].tolist() == [1.0, 3.0, 2.0, 0.0]  # by hand, as in the unprefixed case
+    same, note2 = to_robot_order(_log(["rp:l_a", "rp:l_b", "rp:r_a", "rp:r_b"]), ROBOT, 2)
+    assert same["q"][0].tolist() == [0.0, 1.0, 2.0, 3.0] and note2 is not None
+    for strict in (False, True):  # a typo behind the namespace is named, never taken by position
+        with pytest.raises(LogError, match=r"\['robot/r_c'\] do not end in distinct joint names of the robot"):
+            to_robot_order(_log(["robot/l_a", "robot/l_b", "robot/r_a", "robot/r_c"]), ROBOT, 2, strict=strict)
+    with pytest.raises(LogError, match="do not end in distinct"):  # two columns for one joint
+        to_robot_order(_log(["a/l_a", "b/l_a", "a/r_a", "a/r_b"]), ROBOT, 2)
+    out3, note3 = to_robot_order(_log(["xl_a", "xl_b", "xr_a", "xr_b"]), ROBOT, 2)  # no separator: not a namespace
+    assert "taken in the robot's order" in note3
+    longer = ("l_a", "x_l_a")  # "ns/x_l_a" ends in both; the longer name is the joint
+    out4, _ = to_robot_order(_log(["ns/x_l_a", "ns/l_a"]), longer, 2)
+    assert out4["q"][0].tolist() == [1.0, 0.0]
+
+
 def test_the_replay_of_a_reordered_log_is_the_replay_of_the_original(params):
     from conftest import ROBOT_TOML
 

@@ -13,6 +13,7 @@
 #             mismatch; BENCH_ARGS="--effects plant_hidden_effects.toml" adds the plant's effects); with
 #             BENCH_ALL=1 also benchmark_kernels and benchmark_replay
 #             (default sizes, and 2000 samples x 256 candidates for the windowed replay against the CPU)
+#   replay    the windowed replay alone: 2000 samples x 256 candidates against the CPU (benchmark_replay)
 #   ttj       time to a jumping policy (4096 envs), every 10th checkpoint evaluated
 #   ttj_train the same training alone; it then starts ttj_eval (the untimed evaluation) in the background,
 #             beside the next phase
@@ -74,8 +75,11 @@ p_bench() {
   [ "${BENCH_ALL:-0}" = 1 ] || return 0
   [ "${BENCH_KERNELS:-1}" = 1 ] && { timeout 60 python legged_tendon/scripts/benchmark_kernels.py --device cuda:0 --envs 4096 16384; echo "kernels rc=$?"; }
   [ "${REPLAY_DEFAULT:-1}" = 1 ] && { timeout 120 python legged_tendon/scripts/benchmark_replay.py --device cuda:0; echo "replay rc=$?"; }
-  timeout 240 python legged_tendon/scripts/benchmark_replay.py --device cuda:0 --samples 2000 --candidates 256 \
-    --skip newton; echo "replay (2000 x 256) rc=$?"
+  p_replay
+}
+p_replay() {
+  timeout ${REPLAY_S:-240} python legged_tendon/scripts/benchmark_replay.py --device cuda:0 --samples 2000 \
+    --candidates 256 --skip newton; echo "replay (2000 x 256) rc=$?"
 }
 p_ttj() {
   python legged_tendon/scripts/benchmark_time_to_jump.py --device cuda:0 --num_envs 4096 --max_time_s ${TTJ_S:-100} \

@@ -6,9 +6,12 @@ need the robot's order (the coupling matrix and the parameter file are per leg, 
 extras of the same width) into that order by joint name. A log of whole legs only (a one-leg test stand)
 is kept in the robot's order of those legs.
 
-Names that are not the robot's at all (another naming scheme) are taken in the robot's order, with a
-warning; names of which some are the robot's and some are not are an error naming the strangers (a typo
-would otherwise shift every column after it).
+A logger's namespace in front of the names (``robot/left_knee_pitch``, ``rp:left_knee_pitch``,
+``biped.left_knee_pitch``) is recognised: when every name ends, after a separator (``/ : . - _``), in
+exactly one robot joint name, the columns are matched by that suffix (with a note saying so). Names that
+are not the robot's at all (another naming scheme) are taken in the robot's order, with a warning; names
+of which some are the robot's and some are not are an error naming the strangers (a typo would otherwise
+shift every column after it).
 """
 
 from __future__ import annotations
@@ -19,6 +22,19 @@ import numpy as np
 
 from legged_tendon.measurements.log import Log
 from legged_tendon.measurements.schema import CHANNELS, LogError, is_extra
+
+SEPARATORS = "/:.-_"  # characters that may end a logger's namespace in front of a joint name
+
+
+def match_by_suffix(names: Sequence[str], robot: Sequence[str]) -> list[str | None]:
+    """For each of ``names``, the robot joint name it ends with after a separator (``robot/left_knee_pitch`` ->
+    ``left_knee_pitch``; of two such endings the longer), or None where there is none or two of equal length."""
+    out: list[str | None] = []
+    for name in names:
+        hits = [r for r in robot if name.endswith(r) and len(name) > len(r) and name[-len(r) - 1] in SEPARATORS]
+        longest = [h for h in hits if len(h) == max(map(len, hits), default=0)]
+        out.append(longest[0] if len(longest) == 1 else None)
+    return out
 
 
 def to_robot_order(log: Log, robot_names: Sequence[str], joints_per_leg: int, source: str = "",
@@ -42,7 +58,18 @@ def to_robot_order(log: Log, robot_names: Sequence[str], joints_per_leg: int, so
     if names == robot[: len(names)] and len(names) % joints_per_leg == 0:
         return log, None
     index = {n: i for i, n in enumerate(robot)}
+    note = None
     strangers = [n for n in names if n not in index]
+    suffixed = match_by_suffix(names, robot) if len(strangers) == len(names) else [None]
+    if any(suffixed):  # a logger's namespace: every name must then end in a robot joint name, each in another
+        unmatched = [n for n, m in zip(names, suffixed) if m is None]
+        if unmatched or len(set(suffixed)) < len(suffixed):
+            raise LogError(f"{src}: joint name(s) {unmatched or names} do not end in distinct joint names of the "
+                           f"robot (its joints: {', '.join(robot)})")
+        note = f"{src}: joint names matched to the robot's by their ending ({names[0]!r} -> {suffixed[0]!r}, ...)"
+        names = [str(m) for m in suffixed]
+        log = Log(dict(log.channels), {**log.meta, "joint_names": names})
+        strangers = []
     if strangers:
         if strict or len(strangers) < len(names):
             raise LogError(f"{src}: joint name(s) {strangers} are not joints of the robot (its joints: "
@@ -58,7 +85,7 @@ def to_robot_order(log: Log, robot_names: Sequence[str], joints_per_leg: int, so
         raise LogError(f"{src}: joint(s) {missing} missing (the replay needs {need})")
     expect = [robot[leg * joints_per_leg + j] for leg in sorted(legs) for j in range(joints_per_leg)]
     if names == expect:
-        return log, None
+        return log, note
     perm = np.asarray(order)
     D = len(names)
     chans = {}
@@ -67,4 +94,4 @@ def to_robot_order(log: Log, robot_names: Sequence[str], joints_per_leg: int, so
         per_joint = (spec is not None and spec.width == "D") or (is_extra(name) and arr.ndim == 2 and arr.shape[1] == D)
         chans[name] = arr[:, perm] if per_joint else arr
     out = Log(chans, {**log.meta, "joint_names": expect})
-    return out, None
+    return out, note

@@ -12,7 +12,8 @@
 
 Every error is one line on stderr (``workbench.py: error: ...``, naming the flag, file or value) and exit
 status 2: argparse's usage errors included, and output paths (--out, --json, --export) are checked before
-any work is done.
+any work is done. Python warnings (the log readers' ``LogWarning`` ...) are one ``warning: ...`` line on stderr
+each, like the replay's own, while :func:`main` runs.
 """
 
 from __future__ import annotations
@@ -23,7 +24,9 @@ import math
 import os
 import sys
 import time
+import warnings
 from pathlib import Path
+from typing import TextIO
 
 from legged_tendon.assets.actuator_params import ActuatorParamsError
 from legged_tendon.assets.robot_params import RobotParamsError, load_robot_params, robot_dir
@@ -40,6 +43,17 @@ def _err(msg: str) -> int:
 
 def _progress(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
+
+
+def _show_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+                  file: TextIO | None = None, line: str | None = None) -> None:
+    """``warnings.showwarning`` while the CLI runs: one ``warning: ...`` line on stderr like the replay's own warnings
+    (no file:line, no source line); the category is named for warnings that are not ``UserWarning``s (the
+    workbench's ``LogWarning`` is one), e.g. ``warning: RuntimeWarning: ...``."""
+    text = " ".join(str(message).split())
+    if not issubclass(category, UserWarning):
+        text = f"{category.__name__}: {text}"
+    _progress(f"warning: {text}")
 
 
 def _params_arg(text: str) -> dict[str, float]:
@@ -82,7 +96,7 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("--start", type=float, default=None, metavar="S",
                            help="use the log from S seconds after its first sample (default: its start)")
             p.add_argument("--end", type=float, default=None, metavar="S",
-                           help="use the log up to S seconds after its first sample (default: its end)")
+                           help="use the log up to S seconds after its first sample (default, or inf: its end)")
         p.add_argument("--robot", default="tendon_biped", help="robot folder under resources/robots")
         p.add_argument("--params", default=None, help="actuator parameter file (default: the robot's actuators.toml)")
         p.add_argument("--effects", action="append", default=[], metavar="FILE",
@@ -407,13 +421,21 @@ def _os_error(exc: OSError) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from legged_tendon.actuator.effects import EffectError
-    from legged_tendon.sysid.export import ExportError
-
     ap = build_parser()
     args = ap.parse_args(argv)
     if msg := _check_args(args):
         return _err(msg)
+    if getattr(args, "end", None) == math.inf:  # --end inf: to the log's end (NaN and negative: refused later)
+        args.end = None
+    with warnings.catch_warnings():  # the hook is the CLI's only: restored on return, never set on import
+        warnings.showwarning = _show_warning
+        return _dispatch(args)
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    from legged_tendon.actuator.effects import EffectError
+    from legged_tendon.sysid.export import ExportError
+
     try:
         if getattr(args, "effects", None):  # user effect files, before any actuator file is read
             from legged_tendon.actuator.effects import load_effect_modules

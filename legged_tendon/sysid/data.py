@@ -44,10 +44,11 @@ from legged_tendon.actuator.numpy_chain import (
 from legged_tendon.assets.actuator_params import ActuatorParams
 from legged_tendon.kernels.transmission_ref import joint_to_motor_pos
 from legged_tendon.measurements import BIPED_JOINT_NAMES, CTRL_Q, CTRL_QD, REPLAY_INVALID, Log, LogError, validate_log
-from legged_tendon.measurements.dropouts import describe_dropouts, fill_dropouts
+from legged_tendon.measurements.clean import clean_log
+from legged_tendon.measurements.dropouts import describe_dropouts
 from legged_tendon.measurements.gaps import describe_gaps, gap_starts
 from legged_tendon.measurements.joint_order import to_robot_order
-from legged_tendon.measurements.repeats import drop_repeated_samples
+from legged_tendon.sysid.log_checks import dead_channel, unit_warnings
 from legged_tendon.sysid.metrics import robust_sigma
 from legged_tendon.sysid.phases import phase_labels
 
@@ -213,17 +214,18 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
         LogError: the log is malformed, lacks a needed channel, or does not fit the robot.
     """
     src = source or str(log.meta.get("source", "log"))
-    log, repeats = drop_repeated_samples(log)  # a logger that wrote a sample twice
-    raw_log = log
-    log, dropped = fill_dropouts(log, src)  # NaN/inf samples: interpolated here, left out of the fit below
+    # repeats left out, encoder wraps unwrapped, spikes and NaN/inf samples interpolated (left out of the fit below)
+    cleaned = clean_log(log, src)
+    log, raw_log, dropped, repeats = cleaned.log, cleaned.unfilled, cleaned.dropped, cleaned.repeats
     validate_log(log, required=list(REQUIRED), source=src)
     names = robot_joint_names(params)
     log, note = (to_robot_order(log, names, params.joints_per_leg, source=src) if names else (log, None))  # by name
-    outs = [c for c in config.channels if c in ("tau_m", "tau_j") and c in log] + (
+    outs = [c for c in config.channels if c in ("tau_m", "tau_j") and c in log and not dead_channel(log, c)] + (
         ["enc_err"] if "enc_err" in config.channels else [])
-    if not any(c in log for c in ("tau_m", "tau_j")):
+    if not any(c in log and not dead_channel(log, c) for c in ("tau_m", "tau_j")):
         raise LogError(f"{src}: the replay needs a measured torque: channel 'tau_m' (current sensing) or 'tau_j' "
-                       "(joint torque) is missing")
+                       "(joint torque) is missing" + (" or holds one value for the whole log" if any(
+                           c in log for c in ("tau_m", "tau_j")) else ""))
     D = log.num_joints
     M = params.joints_per_leg
     if D % M:
@@ -243,7 +245,7 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
             config = replace(config, velocity="logged")
     elif config.velocity is None:
         config = replace(config, velocity="offline")
-    warnings = ([note] if note else []) + ([f"{src}: {repeats} repeated sample(s) (the time and every value of the "
+    warnings = ([note] if note else []) + list(cleaned.notes) + ([f"{src}: {repeats} repeated sample(s) (the time and every value of the "
                                             "sample before) left out"] if repeats else [])
     warnings += unit_warnings(log, params, raw, src)
     if "tau_j" not in log:
@@ -311,86 +313,6 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
                       train=train, held=held, phases=phases,
                       bound={k: bound[k] for k in ("tau_m_bound", "tau_m_bound_lo", "tau_j_safe", "tau_j_safe_lo")},
                       delay_samples=n, q_meas=q_meas, qd_meas=qd_meas, warnings=tuple(warnings))
-
-
-DEG = 180.0 / np.pi
-
-
-def _joints(log: Log, items: list[tuple[int, float]]) -> str:
-    names = [log.joint_names[j] for j, _ in items]
-    return names[0] if len(names) == 1 else f"{len(names)} joints ({', '.join(names)})"
-
-
-def _span(items: list[tuple[int, float]]) -> str:
-    v = [x for _, x in items]
-    lo, hi = min(v), max(v)
-    return f"{lo:.3g}" if f"{lo:.3g}" == f"{hi:.3g}" else f"{lo:.3g} to {hi:.3g}"
-
-
-def unit_warnings(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray], src: str | None = None) -> list[str]:
-    """One sentence per channel whose numbers do not fit SI units, the sign conventions or the robot's
-    transmission (``src`` starts each: the file, else the log's source)."""
-    out = []
-    src = src or str(log.meta.get("source", "log"))
-    q = raw["q"]
-    if np.nanmax(np.abs(q)) > 2.5 * np.pi:
-        out.append(f"{src}: joint angles reach {np.nanmax(np.abs(q)):.3g} 'rad': logged in degrees? (the schema is rad)")
-    D = q.shape[1]
-    L = D // params.joints_per_leg
-    A = params.torque_map()
-    rigid = joint_to_motor_pos(q, A, L)
-    m = raw["m_pos"]
-    for j in range(D):
-        x, y = rigid[:, j] - rigid[:, j].mean(), m[:, j] - m[:, j].mean()
-        if x @ x > 0 and np.std(x) > 1e-3:
-            slope = float(x @ y / (x @ x))
-            if abs(slope - DEG) < 0.1 * DEG or abs(slope - 1.0 / DEG) < 0.1 / DEG:
-                out.append(f"{src}: m_pos of {log.joint_names[j]} is {slope:.4g} x A^T q (1 expected): motor angle in "
-                           "degrees (or radians where degrees were meant)?")
-            elif abs(slope - 1.0) > 0.3 and np.std(y) > 1e-3:
-                out.append(f"{src}: m_pos of {log.joint_names[j]} is {slope:.3g} x A^T q (1 expected): another gear "
-                           "ratio or coupling than the parameter file's, or a motor-side encoder offset drift?")
-    if "tau_m" in log:  # the applied torque follows the (clipped) command: a sign or unit slip shows as its slope
-        cmd = np.clip(raw["tau_cmd"], -np.tile(params.peak_torque, L), np.tile(params.peak_torque, L))
-        tm = log["tau_m"]
-        flipped, scaled = [], []
-        for j in range(D):
-            x, y = cmd[:, j] - cmd[:, j].mean(), tm[:, j] - tm[:, j].mean()
-            if np.std(x) > 1e-3 and np.std(y) > 1e-3:
-                slope = float(x @ y / (x @ x))
-                if slope < -0.5:
-                    flipped.append((j, slope))
-                elif slope > 20.0 or 0.0 < slope < 0.05:
-                    scaled.append((j, slope))
-        if flipped:
-            out.append(f"{src}: tau_m of {_joints(log, flipped)} is {_span(flipped)} x the commanded torque (about 1 "
-                       "expected): sign convention flipped for this motor?")
-        if scaled:
-            out.append(f"{src}: tau_m of {_joints(log, scaled)} is {_span(scaled)} x the commanded torque (about 1 "
-                       "expected): another unit (mN*m, A of current) or scale than N*m?")
-    # a constant offset between the motor encoders and A^T q: checked on the rigid columns (no tendon stretch
-    # in their reading), where anything beyond the encoders' noise is a zero that was never calibrated
-    rigid_cols = np.flatnonzero(np.tile(params.tendon_stage, L) == 0)
-    offset = np.median(m - rigid, axis=0)
-    off = [(int(j), float(offset[j])) for j in rigid_cols if abs(offset[j]) > 0.05]
-    if off:
-        out.append(f"{src}: m_pos of {_joints(log, off)} is offset from A^T q by {_span(off)} rad (median, on joints "
-                   "without tendon stretch): motor-encoder zero not calibrated against the joint encoders? (the "
-                   "encoder_offset effect fits it)")
-    if "tau_m" in log and "tau_j" in log:
-        tm, tj = log["tau_m"], log["tau_j"]
-        pred = np.einsum("ij,tlj->tli", A, tm.reshape(-1, L, params.joints_per_leg)).reshape(tm.shape)
-        k = np.tile(params.k, L)
-        for j in range(D):
-            x, y = pred[:, j], tj[:, j]
-            if np.std(x) > 1e-3 and np.std(y) > 1e-3:
-                ratio = float(x @ y / (x @ x))
-                for fac, what in ((1.0 / k[j], "tau_j looks like a motor-side torque"),
-                                  (k[j], "tau_m looks like a joint-side torque")):
-                    if k[j] != 1.0 and abs(ratio - fac) < 0.15 * fac:
-                        out.append(f"{src}: tau_j of {log.joint_names[j]} is {ratio:.3g} x (A tau_m) (1 expected, gear "
-                                   f"ratio {k[j]:g}): {what}?")
-    return out
 
 
 def state_estimate(q_meas: np.ndarray, qd_meas: np.ndarray, dt: float, config: ReplayConfig

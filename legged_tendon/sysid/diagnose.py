@@ -151,26 +151,56 @@ class Diagnosis:
         return s[0] if s else None
 
     def format_text(self, top: int = 10) -> str:
-        lines = [(f"{'rank':>4s}  {'effect@joint':42s} {'stat':>10s} {'p(Holm)':>9s} {'residual -%':>11s} "
+        lines = [(f"{'rank':>4s}  {'effect@joint':42s} {'stat':>10s} {'p(Holm)':>9s} {'removed':>10s} "
                   f"{'score':>10s}  parameters")]
-        for i, c in enumerate(self.candidates[:top]):
+        shown = self.candidates[:top]
+        for i, c in enumerate(shown):
             th = c.theta if c.theta is not None else c.theta0
             par = ", ".join(f"{k}={v:.4g}" for k, v in c.effect.to_dict(th).items()) if th is not None else ""
             mark = "*" if c.significant else " "
+            removed, score = candidate_cells(c)
             lines.append(f"{i + 1:4d}{mark} {c.label:42s} {c.stat:10.1f} {c.p_adjusted:9.2g} "
-                         f"{100 * c.reduction:11.1f} {c.score:10.1f}  {par}")
+                         f"{removed:>10s} {score:>10s}  {par}")
         n_sig = len(self.significant)
+        note = f"; {NOT_SIGNIFICANT}: not significant (not fitted)" if any(not c.significant for c in shown) else ""
         lines.append(f"{n_sig} of {len(self.candidates)} (effect, joint) tests significant at family-wise "
-                     f"alpha = {self.alpha:g} (Holm)")
-        fl = self.flagged_alarms
-        if fl:
-            worst = min(fl, key=lambda a: min(a.lb_p, a.xcorr_p))
-            lines.append(f"ALARM: {len(fl)} residual column(s) not white or correlated with an input (worst: "
-                         f"{worst.channel}[{worst.joint}], Ljung-Box p = {worst.lb_p:.2g}, corr with "
-                         f"{worst.xcorr_input} = {worst.xcorr:+.2f} at lag {worst.xcorr_lag})")
-        else:
-            lines.append("no alarm: residuals white and uncorrelated with the inputs")
+                     f"alpha = {self.alpha:g} (Holm){note}")
+        alarm = self.alarm_text()
+        lines.append(f"ALARM: {alarm}" if alarm else "no alarm: residuals white and uncorrelated with the inputs")
         return "\n".join(lines)
+
+    def alarm_text(self) -> str:
+        """What flagged the residual columns (one line, without the "ALARM: " prefix; "" without an alarm): how many
+        columns each test flagged, and the worst column's triggering test with its value, p-value and the threshold
+        it passed (the column's p, x2 for its two tests, Holm-adjusted over the columns, <= alpha)."""
+        fl = self.flagged_alarms
+        if not fl:
+            return ""
+        col_p = np.minimum([2.0 * min(a.lb_p, a.xcorr_p) for a in self.alarms], 1.0)  # as residual_alarms tests it
+        adj = {id(a): float(p) for a, p in zip(self.alarms, holm_adjusted(col_p))}
+        n_lb = sum(1 for a in fl if a.lb_p <= a.xcorr_p)  # flagged by the smaller of its two p-values
+        worst = min(fl, key=lambda a: min(a.lb_p, a.xcorr_p))
+        lb = f"Ljung-Box Q = {worst.lb_stat:.1f}, p = {worst.lb_p:.2g}"
+        xc = (f"cross-correlation with {worst.xcorr_input} = {worst.xcorr:+.2f} at lag {worst.xcorr_lag}, "
+              f"p = {worst.xcorr_p:.2g}")
+        trigger, other = (lb, xc) if worst.lb_p <= worst.xcorr_p else (xc, lb)
+        return (f"{len(fl)} of {len(self.alarms)} residual column(s) flagged ({len(fl) - n_lb} correlated with an "
+                f"input, {n_lb} not white); worst {worst.channel}[{worst.joint}]: {trigger} (x 2 tests, Holm-adjusted "
+                f"over {len(self.alarms)} columns: {adj[id(worst)]:.2g} <= alpha = {self.alpha:g}); other test: {other}")
+
+
+NOT_SIGNIFICANT = "n.s."
+
+
+def candidate_cells(c: Candidate) -> tuple[str, str]:
+    """(residual removed, score) of a candidate as the text and HTML tables print them: the quick fit's share of
+    the affected columns' residual ("99.3 %") and its score; "n.s." for a candidate that is not significant and
+    "not fitted" for a significant one beyond ``max_fits`` (neither has a quick fit)."""
+    if not c.significant:
+        return NOT_SIGNIFICANT, NOT_SIGNIFICANT
+    if c.theta is None or not math.isfinite(c.score):
+        return "not fitted", "not fitted"
+    return f"{100 * c.reduction:.1f} %", f"{c.score:.1f}"
 
 
 def _probe(effect: Effect) -> np.ndarray:

@@ -22,12 +22,11 @@ from legged_tendon.actuator.spec import effects_from_params
 from legged_tendon.assets.actuator_params import ActuatorParams, load_actuator_params
 from legged_tendon.assets.robot_params import robot_dir
 from legged_tendon.measurements import Log, LogError, read_log, validate_log
-from legged_tendon.measurements.dropouts import fill_dropouts
-from legged_tendon.measurements.repeats import drop_repeated_samples
+from legged_tendon.measurements.clean import clean_log
 from legged_tendon.sysid import plots
 from legged_tendon.sysid.compare import CompareResult
 from legged_tendon.sysid.data import REQUIRED, ReplayConfig
-from legged_tendon.sysid.diagnose import Diagnosis
+from legged_tendon.sysid.diagnose import NOT_SIGNIFICANT, Diagnosis, candidate_cells
 from legged_tendon.sysid.export import dr_ranges, export_params, report_id, write_dr_ranges
 from legged_tendon.sysid.replay import ActuatorBackend
 from legged_tendon.sysid.workflow import LoopResult, run_loop, trusted_instances
@@ -121,7 +120,8 @@ def read_replay_log(path: str | Path, topic_map: str | Path | None = None, start
     log = select_window(log, start, end, str(path))
     # NaN/inf samples (dropouts) are allowed: the replay fills them and leaves them out (sysid.data.prepare)
     # and repeated samples (the time and every value of the sample before: a logger that wrote one twice)
-    validate_log(fill_dropouts(drop_repeated_samples(log)[0], str(path))[0], required=list(REQUIRED), source=str(path))
+    # spikes and wrapped encoders too: all are made good for the replay (measurements.clean)
+    validate_log(clean_log(log, str(path)).log, required=list(REQUIRED), source=str(path))
     return log
 
 
@@ -169,13 +169,14 @@ def _diag_html(diag: Diagnosis, k: int, out: Path, figs: list[Path], top: int = 
         th = c.theta if c.theta is not None else c.theta0
         par = ", ".join(f"{n}={v:.4g}" for n, v in c.effect.to_dict(th).items()) if th is not None else ""
         sig = "<span class='ok'>yes</span>" if c.significant else "no"
+        removed, score = candidate_cells(c)  # the text table's cells: "n.s." / "not fitted" without a quick fit
         rows.append([f"{i + 1}. {html.escape(c.label)}", sig, f"{c.stat:.1f}", f"{c.p_adjusted:.2g}",
-                     f"{100 * c.reduction:.1f} %", _f(c.score, ".0f") if c.significant else "-", html.escape(par)])
+                     html.escape(removed), html.escape(score), html.escape(par)])
     s = _t(rows, ["effect@joint", "significant", "test statistic", "p (Holm)", "residual removed", "score",
                   "quick-fit parameters"])
     s += (f"<p class='small'>{len(diag.significant)} of {len(diag.candidates)} (effect, joint) tests significant at "
           f"family-wise alpha = {diag.alpha:g}; score = fitted reduction of the weighted RSS - p ln N "
-          f"(N = {diag.n_residuals}).</p>")
+          f"(N = {diag.n_residuals}); {NOT_SIGNIFICANT}: not significant (not fitted).</p>")
     fr = out / f"ranking_{k}.png"
     figs.append(plots.ranking(diag, fr))
     s += f"<img src='{fr.name}'>"
@@ -185,12 +186,9 @@ def _diag_html(diag: Diagnosis, k: int, out: Path, figs: list[Path], top: int = 
         fp = out / f"evidence_{k}_{i + 1}.png"
         figs.append(plots.evidence(c.evidence, fp, title=f"{c.label}: {c.evidence.statistic}"))
         s += f"<p><b>{i + 1}. {html.escape(c.label)}</b>: {html.escape(c.evidence.text)}</p><img src='{fp.name}'>"
-    fl = diag.flagged_alarms
-    if fl:
-        worst = min(fl, key=lambda a: min(a.lb_p, a.xcorr_p))
-        s += (f"<p class='bad'>Alarm: {len(fl)} residual column(s) are not white or correlate with an input "
-              f"(worst {worst.channel}[{worst.joint}]: Ljung-Box p = {worst.lb_p:.2g}, corr with {worst.xcorr_input} "
-              f"= {worst.xcorr:+.2f} at lag {worst.xcorr_lag}) - something is still missing.</p>")
+    alarm = diag.alarm_text()  # the statistic that triggered it, as in the text output
+    if alarm:
+        s += f"<p class='bad'>Alarm: {html.escape(alarm)} - something is still missing.</p>"
     else:
         s += "<p class='ok'>No alarm: every residual column is white (Ljung-Box) and uncorrelated with the inputs.</p>"
     return s

@@ -43,10 +43,9 @@ from legged_tendon.envs.base.config import resolve
 from legged_tendon.envs.base.setup import RobotSetup
 from legged_tendon.envs.registry import get_task
 from legged_tendon.measurements import Log, LogError, validate_log
-from legged_tendon.measurements.dropouts import fill_dropouts
+from legged_tendon.measurements.clean import clean_log
 from legged_tendon.measurements.gaps import gaps_before
 from legged_tendon.measurements.joint_order import to_robot_order
-from legged_tendon.measurements.repeats import drop_repeated_samples
 from legged_tendon.sim.world import SimSettings
 from legged_tendon.sysid.compare import compare_prediction
 from legged_tendon.sysid.newton.candidates import CandidateScores, candidate_spec, normalise_candidate, world_params
@@ -220,8 +219,8 @@ class NewtonBackend:
         cmd_name = COMMAND[ctype]
         needed = list(STATE_CHANNELS) + [cmd_name]
         # NaN/inf samples (dropouts) are filled; a window's predictions across one are dropped below
-        log, _ = drop_repeated_samples(log.subset([c for c in needed + ["tau_m", "contact"] if c in log]))
-        log, dropped = fill_dropouts(log, src)
+        cleaned = clean_log(log.subset([c for c in needed + ["tau_m", "contact"] if c in log]), src)
+        log, dropped = cleaned.log, cleaned.dropped  # spikes count as dropouts
         # only the channels the replay reads are checked (a T-mode rollout's q_target is not a target)
         validate_log(log, required=needed, source=src)
         # columns by joint name in the model's order; names that are not the model's are an error
