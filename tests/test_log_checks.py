@@ -57,3 +57,12 @@ def test_dead_channels_are_named_and_a_dead_torque_channel_is_left_out(log, para
         prepare(both, params, ReplayConfig())
     still = log.with_channels({k: np.repeat(log[k][:1], log.num_samples, axis=0) for k in ("q", "m_pos", "tau_j")})
     assert not _warn(prepare(still, params, ReplayConfig()), "holds one value")  # nothing moves: no verdict
+
+
+def test_torques_in_milli_newton_metres_are_named(log, params):
+    milli = log.with_channels({k: 1000.0 * log[k] for k in ("tau_cmd", "tau_m", "tau_j")})
+    data = prepare(milli, params, ReplayConfig())
+    ws = _warn(data, "x the motor's peak torque")
+    assert len(ws) == 2 and ws[0].startswith(f"{log.meta['source']}: tau_cmd of every joint reaches")
+    assert "logged in mN*m" in ws[1] and "tau_m of every joint" in ws[1]
+    assert not _warn(prepare(log, params, ReplayConfig()), "x the motor's peak torque")

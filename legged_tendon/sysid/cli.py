@@ -90,7 +90,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     def common(p: argparse.ArgumentParser, log: bool = True) -> None:
         if log:
-            p.add_argument("--log", required=True, help="measurement log (.npz .csv .h5 .parquet .mcap)")
+            p.add_argument("--log", required=True, nargs="+", metavar="FILE",
+                           help="measurement log (.npz .csv .h5 .parquet .mcap); several: runs of one robot, "
+                           "fitted and validated together (joined one after another, the step between two "
+                           "left out like a gap)")
             p.add_argument("--topic-map", default=None,
                            help="MCAP logs: JSON/TOML file channel -> topic/field (+ joint_names), see docs/log_schema.md")
             p.add_argument("--start", type=float, default=None, metavar="S",
@@ -198,7 +201,7 @@ def _model(args):
     log = read_replay_log(args.log, args.topic_map, args.start, args.end)
     params = load_params(args.robot, args.params)
     base = effects_from_params(params, log.joint_names)
-    model = ActuatorBackend(params, base, _replay_config(args)).model(log, source=args.log)
+    model = ActuatorBackend(params, base, _replay_config(args)).model(log, source=" + ".join(args.log))
     for w in model.data.warnings:  # units that look wrong, gaps in time: said once, before any result
         _progress(f"warning: {w}")
     return log, params, model

@@ -20,6 +20,8 @@ DEG = 180.0 / np.pi
 
 def _joints(log: Log, items: list[tuple[int, float]]) -> str:
     names = [log.joint_names[j] for j, _ in items]
+    if len(names) == log.num_joints > 1:
+        return "every joint"
     return names[0] if len(names) == 1 else f"{len(names)} joints ({', '.join(names)})"
 
 
@@ -52,12 +54,24 @@ def unit_warnings(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray], 
             elif abs(slope - 1.0) > 0.3 and np.std(y) > 1e-3:
                 out.append(f"{src}: m_pos of {log.joint_names[j]} is {slope:.3g} x A^T q (1 expected): another gear "
                            "ratio or coupling than the parameter file's, or a motor-side encoder offset drift?")
+    peak_all = np.tile(params.peak_torque, L)
+    for name in ("tau_cmd", "tau_m"):  # a torque far beyond what the motors can give: another unit
+        if name in raw or name in log:
+            arr = raw[name] if name in raw else log[name]
+            far = [(j, float(np.percentile(np.abs(arr[:, j]), 99) / peak_all[j])) for j in range(D)]
+            far = [(j, f) for j, f in far if f > 10.0]
+            if far:
+                out.append(f"{src}: {name} of {_joints(log, far)} reaches {_span(far)} x the motor's peak torque (99th "
+                           "percentile of |value|): logged in mN*m (or A, or raw counts) instead of N*m?")
     if "tau_m" in log:  # the applied torque follows the (clipped) command: a sign or unit slip shows as its slope
-        cmd = np.clip(raw["tau_cmd"], -np.tile(params.peak_torque, L), np.tile(params.peak_torque, L))
+        peak = np.tile(params.peak_torque, L)
+        cmd = np.clip(raw["tau_cmd"], -peak, peak)
         tm = log["tau_m"]
         flipped, scaled = [], []
         for j in range(D):
-            x, y = cmd[:, j] - cmd[:, j].mean(), tm[:, j] - tm[:, j].mean()
+            inside = np.abs(raw["tau_cmd"][:, j]) < 0.9 * peak[j]  # the slope of the unclipped samples: a unit slip
+            rows = inside if inside.sum() >= 20 else np.ones(len(inside), dtype=bool)  # shows as its factor
+            x, y = cmd[rows, j] - cmd[rows, j].mean(), tm[rows, j] - tm[rows, j].mean()
             if np.std(x) > 1e-3 and np.std(y) > 1e-3:
                 slope = float(x @ y / (x @ x))
                 if slope < -0.5:
@@ -125,7 +139,7 @@ def dead_channel_warnings(log: Log, src: str) -> list[str]:
         if not dead:
             continue
         unit = CHANNELS[name].unit
-        which = "every joint" if len(dead) == arr.shape[1] else _joints(log, dead)
+        which = _joints(log, dead)
         fate = ("left out of the fit" if len(dead) == arr.shape[1] and name in ("tau_m", "tau_j")
                 else "the fit compares it as measured")
         out.append(f"{src}: {name} of {which} holds one value ({_span(dead)} {unit}) for the whole log: a dead sensor "

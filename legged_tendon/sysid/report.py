@@ -12,7 +12,8 @@ import html
 import json
 import time
 import tomllib
-from collections.abc import Callable
+import warnings
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,8 +22,9 @@ import numpy as np
 from legged_tendon.actuator.spec import effects_from_params
 from legged_tendon.assets.actuator_params import ActuatorParams, load_actuator_params
 from legged_tendon.assets.robot_params import robot_dir
-from legged_tendon.measurements import Log, LogError, read_log, validate_log
+from legged_tendon.measurements import Log, LogError, LogWarning, read_log, validate_log
 from legged_tendon.measurements.clean import clean_log
+from legged_tendon.measurements.concat import concat_logs
 from legged_tendon.sysid import plots
 from legged_tendon.sysid.compare import CompareResult
 from legged_tendon.sysid.data import REQUIRED, ReplayConfig
@@ -98,13 +100,24 @@ def select_window(log: Log, start: float | None, end: float | None, source: str 
     return log.slice(None if start is None else t0 + start, None if end is None else t0 + end)
 
 
-def read_replay_log(path: str | Path, topic_map: str | Path | None = None, start: float | None = None,
-                    end: float | None = None) -> Log:
+def read_replay_log(path: str | Path | Sequence[str | Path], topic_map: str | Path | None = None,
+                    start: float | None = None, end: float | None = None) -> Log:
     """Read a log for the actuator-domain replay (LogError with a one-line reason); an .mcap file needs a
     ``topic_map`` file (see :func:`load_topic_map`), whose ``joint_names`` replace the log's. NaN/inf
     samples and repeated samples are kept as they are (``measurements.dropouts``, ``measurements.repeats``:
     the replay fills the first and leaves both out). ``start`` / ``end``: the window of the log
-    to use, s after its first sample (:func:`select_window`)."""
+    to use, s after its first sample (:func:`select_window`). Several paths: each run is read and windowed
+    so, then the runs are joined into one log (``measurements.concat``; channels not in every run are left
+    out with a ``LogWarning``)."""
+    paths = [path] if isinstance(path, (str, Path)) else list(path)
+    logs = [_read_one(p, topic_map, start, end) for p in paths]
+    log, note = concat_logs(logs, [str(p) for p in paths])
+    if note:
+        warnings.warn(note, LogWarning, stacklevel=2)
+    return log
+
+
+def _read_one(path: str | Path, topic_map: str | Path | None, start: float | None, end: float | None) -> Log:
     if topic_map is None:
         if Path(path).suffix == ".mcap":
             raise LogError(f"{path}: an MCAP log needs a topic map (--topic-map FILE: channel -> topic/field, "
@@ -118,9 +131,8 @@ def read_replay_log(path: str | Path, topic_map: str | Path | None = None, start
                 raise LogError(f"{topic_map}: {len(names)} joint_names for a log of {log.num_joints} joints")
             log = Log(log.channels, {**log.meta, "joint_names": list(names)})
     log = select_window(log, start, end, str(path))
-    # NaN/inf samples (dropouts) are allowed: the replay fills them and leaves them out (sysid.data.prepare)
-    # and repeated samples (the time and every value of the sample before: a logger that wrote one twice)
-    # spikes and wrapped encoders too: all are made good for the replay (measurements.clean)
+    # NaN/inf samples (dropouts), repeated samples (a logger that wrote one twice), spikes and wrapped
+    # encoders are allowed: the replay makes them good and leaves them out (measurements.clean, sysid.data.prepare)
     validate_log(clean_log(log, str(path)).log, required=list(REQUIRED), source=str(path))
     return log
 
@@ -209,8 +221,8 @@ def _worst_column(res: CompareResult) -> tuple[str, int]:
     return key
 
 
-def run_report(log_path: str | Path, robot: str, out_dir: str | Path, *, params_path: str | Path | None = None,
-               config: ReplayConfig | None = None, max_effects: int | None = None, alpha: float = 0.01,
+def run_report(log_path: str | Path | Sequence[str | Path], robot: str, out_dir: str | Path, *,
+               params_path: str | Path | None = None, config: ReplayConfig | None = None, max_effects: int | None = None, alpha: float = 0.01,
                progress: Callable[[str], None] | None = None, overwrite: bool = False, strategy: str = "single",
                topic_map: str | Path | None = None, window: tuple[float | None, float | None] = (None, None)
                ) -> ReportResult:
@@ -222,8 +234,10 @@ def run_report(log_path: str | Path, robot: str, out_dir: str | Path, *, params_
     if out.exists() and any(out.iterdir()) and not overwrite:
         raise FileExistsError(f"output folder {out} is not empty (pass --overwrite to reuse it)")
     out.mkdir(parents=True, exist_ok=True)
-    say(f"reading {log_path}")
     log = read_replay_log(log_path, topic_map, *window)
+    if not isinstance(log_path, (str, Path)):  # several runs joined: named together
+        log_path = " + ".join(str(p) for p in log_path)
+    say(f"read {log_path}")
     params = load_params(robot, params_path)
     if log.meta.get("robot") != robot:
         say(f"note: log robot {log.meta.get('robot')!r} differs from --robot {robot!r}")

@@ -51,8 +51,9 @@ def _candidate(text: str) -> dict:
 def build_parser() -> argparse.ArgumentParser:
     ap = OneLineParser(prog=PROG, description="whole-robot compare by k-step multiple shooting in Newton")
     ap.add_argument("--backend", choices=("actuator", "newton"), required=True)
-    ap.add_argument("--log", required=True, help="log with q, qd, base_pos, base_quat, base_lin_vel, base_ang_vel "
-                    "and q_target (P mode) or tau_cmd (T mode)")
+    ap.add_argument("--log", required=True, nargs="+", metavar="FILE",
+                    help="log with q, qd, base_pos, base_quat, base_lin_vel, base_ang_vel and q_target (P mode) or "
+                    "tau_cmd (T mode); several: runs joined one after another (the step between two is a gap)")
     ap.add_argument("--start", type=float, default=None, metavar="S",
                     help="use the log from S seconds after its first sample (default: its start)")
     ap.add_argument("--end", type=float, default=None, metavar="S",
@@ -88,6 +89,7 @@ def main(argv: list[str]) -> int:
     from legged_tendon.assets.actuator_params import ActuatorParamsError, load_actuator_params
     from legged_tendon.envs.base.config import ConfigError
     from legged_tendon.measurements import LogError, read_log
+    from legged_tendon.measurements.concat import concat_logs
     from legged_tendon.sysid.compare import compare_prediction
     from legged_tendon.sysid.newton.backend import NewtonBackend, ShootingConfig
     from legged_tendon.sysid.newton.candidates import describe
@@ -96,10 +98,13 @@ def main(argv: list[str]) -> int:
     try:
         cfg = ShootingConfig(k=args.k, task=args.task, control_type=args.control_type,
                              command_timing=args.command_timing, device=args.device)
-        log = select_window(read_log(args.log, validate=False), args.start, args.end, args.log)  # checked by the replay
+        runs = [select_window(read_log(p, validate=False), args.start, args.end, p) for p in args.log]  # checked
+        log, note = concat_logs(runs, list(args.log))  # several runs: one after another, the step a gap
+        if note:
+            print(f"warning: {note}", file=sys.stderr)
         params = load_actuator_params(args.params) if args.params else None
         backend = NewtonBackend(args.candidate or [{}], cfg, params)
-        res = backend.result(log, source=args.log)
+        res = backend.result(log, source=" + ".join(args.log))
     except (LogError, ActuatorParamsError, ConfigError, FileNotFoundError, ValueError) as exc:
         return _err(str(exc))
     best = int(res.cost("train").argmin())
