@@ -62,7 +62,9 @@ def test_dead_channels_are_named_and_a_dead_torque_channel_is_left_out(log, para
 def test_torques_in_milli_newton_metres_are_named(log, params):
     milli = log.with_channels({k: 1000.0 * log[k] for k in ("tau_cmd", "tau_m", "tau_j")})
     data = prepare(milli, params, ReplayConfig())
-    ws = _warn(data, "x the motor's peak torque")
-    assert len(ws) == 2 and ws[0].startswith(f"{log.meta['source']}: tau_cmd of every joint reaches")
-    assert "logged in mN*m" in ws[1] and "tau_m of every joint" in ws[1]
+    (w,) = _warn(data, "x the motor's peak torque")
+    assert w.startswith(f"{log.meta['source']}: tau_cmd (tau_m too) of every joint reaches") and "logged in mN*m" in w
+    cmd_only = prepare(log.with_channels({"tau_cmd": 1000.0 * log["tau_cmd"]}), params, ReplayConfig())
+    (w2,) = _warn(cmd_only, "x the motor's peak torque")
+    assert "tau_cmd of every joint" in w2
     assert not _warn(prepare(log, params, ReplayConfig()), "x the motor's peak torque")

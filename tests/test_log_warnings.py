@@ -39,7 +39,7 @@ def test_a_flipped_torque_sign_is_named(log, params):
 
 def test_torque_in_another_unit_is_one_line_for_all_joints(log, params):
     (w,) = _warnings(log, params, tau_m=1000.0 * log["tau_m"])
-    assert "tau_m of 10 joints (" in w and "another unit" in w
+    assert "tau_m of every joint is" in w and "another unit" in w
 
 
 def test_an_encoder_zero_offset_is_found_on_the_rigid_joints(log, params):

@@ -162,10 +162,11 @@ def _parse_rows(lines: list[str], ncol: int, path: Path, ends_with_newline: bool
         raise
 
 
-def read_csv(path: Path) -> Log:
-    """Read a CSV log and its sidecar; LogError for missing sidecar, bad header or truncated rows."""
-    meta = read_meta_sidecar(path)
-    joint_names = require_joint_names(meta, str(sidecar_path(path)))  # names the per-joint columns
+def read_csv_table(path: Path) -> tuple[list[str], np.ndarray]:
+    """(header names, (rows, columns) float64 data) of a comma-separated numeric table: a BOM, leading ``#``
+    comment lines, quoted fields and a trailing comma on every row are accepted, an empty cell is NaN;
+    LogError (one line, with the line number) for another separator, short rows, non-numbers or a cut
+    last row."""
     try:
         text = path.read_bytes().decode("utf-8-sig")  # a byte-order mark (spreadsheets, Windows tools) is not data
     except UnicodeDecodeError as exc:
@@ -198,5 +199,13 @@ def read_csv(path: Path) -> Log:
         if trailing:
             body = [_drop_trailing(line) for line in body]
         data = _parse_rows(body, ncol, path, ends_with_newline, first=h + 2)
-    cols = [data[:, j] for j in range(ncol)]
+    return header, data
+
+
+def read_csv(path: Path) -> Log:
+    """Read a CSV log and its sidecar; LogError for missing sidecar, bad header or truncated rows."""
+    meta = read_meta_sidecar(path)
+    joint_names = require_joint_names(meta, str(sidecar_path(path)))  # names the per-joint columns
+    header, data = read_csv_table(path)
+    cols = [data[:, j] for j in range(len(header))]
     return build_log(unflatten(header, cols, joint_names, str(path)), meta, path)

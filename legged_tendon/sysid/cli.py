@@ -96,6 +96,9 @@ def build_parser() -> argparse.ArgumentParser:
                            "left out like a gap)")
             p.add_argument("--topic-map", default=None,
                            help="MCAP logs: JSON/TOML file channel -> topic/field (+ joint_names), see docs/log_schema.md")
+            p.add_argument("--column-map", default=None, metavar="FILE",
+                           help="CSV logs in the robot's own column names: TOML/JSON file channel -> columns (+ robot, "
+                           "joint_names, time, scale), no sidecar needed; see docs/log_schema.md")
             p.add_argument("--start", type=float, default=None, metavar="S",
                            help="use the log from S seconds after its first sample (default: its start)")
             p.add_argument("--end", type=float, default=None, metavar="S",
@@ -198,7 +201,7 @@ def _model(args):
     from legged_tendon.sysid.replay import ActuatorBackend
     from legged_tendon.sysid.report import load_params, read_replay_log
 
-    log = read_replay_log(args.log, args.topic_map, args.start, args.end)
+    log = read_replay_log(args.log, args.topic_map, args.start, args.end, column_map=args.column_map)
     params = load_params(args.robot, args.params)
     base = effects_from_params(params, log.joint_names)
     model = ActuatorBackend(params, base, _replay_config(args)).model(log, source=" + ".join(args.log))
@@ -365,7 +368,8 @@ def cmd_report(args) -> int:
         return _err(msg)
     res = run_report(args.log, args.robot, args.out, params_path=args.params, config=_replay_config(args),
                      max_effects=args.max_effects, alpha=args.alpha, progress=_progress, overwrite=args.overwrite,
-                     strategy=args.strategy, topic_map=args.topic_map, window=(args.start, args.end))
+                     strategy=args.strategy, topic_map=args.topic_map, window=(args.start, args.end),
+                     column_map=args.column_map)
     acc = [s.label for s in res.loop.accepted[1:]]
     print(f"report: {res.index} ({res.seconds:.1f} s); added: {', '.join(acc) if acc else 'nothing'}; "
           f"{res.loop.rounds} round(s), stop: {res.loop.stop_reason}")

@@ -55,14 +55,17 @@ def unit_warnings(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray], 
                 out.append(f"{src}: m_pos of {log.joint_names[j]} is {slope:.3g} x A^T q (1 expected): another gear "
                            "ratio or coupling than the parameter file's, or a motor-side encoder offset drift?")
     peak_all = np.tile(params.peak_torque, L)
+    far: dict[str, list[tuple[int, float]]] = {}
     for name in ("tau_cmd", "tau_m"):  # a torque far beyond what the motors can give: another unit
-        if name in raw or name in log:
-            arr = raw[name] if name in raw else log[name]
-            far = [(j, float(np.percentile(np.abs(arr[:, j]), 99) / peak_all[j])) for j in range(D)]
-            far = [(j, f) for j, f in far if f > 10.0]
-            if far:
-                out.append(f"{src}: {name} of {_joints(log, far)} reaches {_span(far)} x the motor's peak torque (99th "
-                           "percentile of |value|): logged in mN*m (or A, or raw counts) instead of N*m?")
+        arr = raw.get(name, log.channels.get(name))
+        if arr is not None:
+            ratio = [(j, float(np.percentile(np.abs(arr[:, j]), 99) / peak_all[j])) for j in range(D)]
+            far[name] = [(j, f) for j, f in ratio if f > 10.0]
+    if far.get("tau_cmd"):  # (tau_m alone in another unit: its slope against the command says so below)
+        also = " (tau_m too)" if far.get("tau_m") else ""
+        out.append(f"{src}: tau_cmd{also} of {_joints(log, far['tau_cmd'])} reaches {_span(far['tau_cmd'])} x the "
+                   "motor's peak torque (99th percentile of |value|): logged in mN*m (or A, or raw counts) instead "
+                   "of N*m?")
     if "tau_m" in log:  # the applied torque follows the (clipped) command: a sign or unit slip shows as its slope
         peak = np.tile(params.peak_torque, L)
         cmd = np.clip(raw["tau_cmd"], -peak, peak)

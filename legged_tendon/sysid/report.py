@@ -23,7 +23,9 @@ from legged_tendon.actuator.spec import effects_from_params
 from legged_tendon.assets.actuator_params import ActuatorParams, load_actuator_params
 from legged_tendon.assets.robot_params import robot_dir
 from legged_tendon.measurements import Log, LogError, LogWarning, read_log, validate_log
+from legged_tendon.measurements._files import check_input
 from legged_tendon.measurements.clean import clean_log
+from legged_tendon.measurements.column_map import ColumnMap, load_column_map, read_mapped_csv
 from legged_tendon.measurements.concat import concat_logs
 from legged_tendon.sysid import plots
 from legged_tendon.sysid.compare import CompareResult
@@ -101,24 +103,37 @@ def select_window(log: Log, start: float | None, end: float | None, source: str 
 
 
 def read_replay_log(path: str | Path | Sequence[str | Path], topic_map: str | Path | None = None,
-                    start: float | None = None, end: float | None = None) -> Log:
+                    start: float | None = None, end: float | None = None,
+                    column_map: str | Path | None = None) -> Log:
     """Read a log for the actuator-domain replay (LogError with a one-line reason); an .mcap file needs a
     ``topic_map`` file (see :func:`load_topic_map`), whose ``joint_names`` replace the log's. NaN/inf
     samples and repeated samples are kept as they are (``measurements.dropouts``, ``measurements.repeats``:
     the replay fills the first and leaves both out). ``start`` / ``end``: the window of the log
-    to use, s after its first sample (:func:`select_window`). Several paths: each run is read and windowed
-    so, then the runs are joined into one log (``measurements.concat``; channels not in every run are left
-    out with a ``LogWarning``)."""
+    to use, s after its first sample (:func:`select_window`). ``column_map``: a CSV in the robot's own
+    column names, read through that map (``measurements.column_map``; no sidecar). Several paths: each run
+    is read and windowed so, then the runs are joined into one log (``measurements.concat``; channels not in
+    every run are left out with a ``LogWarning``)."""
     paths = [path] if isinstance(path, (str, Path)) else list(path)
-    logs = [_read_one(p, topic_map, start, end) for p in paths]
+    cmap = None
+    if column_map is not None:
+        if topic_map is not None:
+            raise LogError(f"{column_map}: a column map (CSV) and a topic map (MCAP) cannot both be given")
+        cmap = load_column_map(column_map)
+    logs = [_read_one(p, topic_map, start, end, cmap) for p in paths]
     log, note = concat_logs(logs, [str(p) for p in paths])
     if note:
         warnings.warn(note, LogWarning, stacklevel=2)
     return log
 
 
-def _read_one(path: str | Path, topic_map: str | Path | None, start: float | None, end: float | None) -> Log:
-    if topic_map is None:
+def _read_one(path: str | Path, topic_map: str | Path | None, start: float | None, end: float | None,
+              cmap: ColumnMap | None = None) -> Log:
+    if cmap is not None:
+        if Path(path).suffix.lower() != ".csv":
+            raise LogError(f"{path}: a column map applies to .csv files (an MCAP log takes --topic-map)")
+        check_input(Path(path))
+        log = read_mapped_csv(path, cmap)
+    elif topic_map is None:
         if Path(path).suffix == ".mcap":
             raise LogError(f"{path}: an MCAP log needs a topic map (--topic-map FILE: channel -> topic/field, "
                            "see docs/log_schema.md)")
@@ -224,8 +239,8 @@ def _worst_column(res: CompareResult) -> tuple[str, int]:
 def run_report(log_path: str | Path | Sequence[str | Path], robot: str, out_dir: str | Path, *,
                params_path: str | Path | None = None, config: ReplayConfig | None = None, max_effects: int | None = None, alpha: float = 0.01,
                progress: Callable[[str], None] | None = None, overwrite: bool = False, strategy: str = "single",
-               topic_map: str | Path | None = None, window: tuple[float | None, float | None] = (None, None)
-               ) -> ReportResult:
+               topic_map: str | Path | None = None, window: tuple[float | None, float | None] = (None, None),
+               column_map: str | Path | None = None) -> ReportResult:
     """Run the whole loop on a log and write the report; see the module doc."""
     t_start = time.perf_counter()
     config = config or ReplayConfig()
@@ -234,7 +249,7 @@ def run_report(log_path: str | Path | Sequence[str | Path], robot: str, out_dir:
     if out.exists() and any(out.iterdir()) and not overwrite:
         raise FileExistsError(f"output folder {out} is not empty (pass --overwrite to reuse it)")
     out.mkdir(parents=True, exist_ok=True)
-    log = read_replay_log(log_path, topic_map, *window)
+    log = read_replay_log(log_path, topic_map, *window, column_map=column_map)
     if not isinstance(log_path, (str, Path)):  # several runs joined: named together
         log_path = " + ".join(str(p) for p in log_path)
     say(f"read {log_path}")
