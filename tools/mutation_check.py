@@ -376,7 +376,7 @@ MUTATIONS: list[Mutation] = [
       "new[mask, j] = np.nan", "new[mask, j] = new[mask, j]",
       "tests/test_spikes.py::test_blank_spikes_sets_nan_only_there_and_says_where"),
     m("decaying_jump_taken_for_a_spike", "workbench", "legged_tendon/measurements/spikes.py",
-      "if abs(after - before) > RETURN_SHARE * dev or dev < STEEP * slope:", "if False:",
+      "if b - a > h or abs(after - before) > RETURN_SHARE * dev or dev < STEEP * slope:", "if False:",
       "tests/test_spikes.py::test_a_jump_that_decays_is_signal_not_a_glitch"),
     m("encoder_wrap_kept", "workbench", "legged_tendon/measurements/spikes.py",
       "new[np.isfinite(x), j] = un", "new[np.isfinite(x), j] = x[np.isfinite(x)]",

@@ -66,7 +66,7 @@ def find_spikes(x: np.ndarray, window: int = SPIKE_WINDOW, sigmas: float = SPIKE
         dev = float(np.max(np.abs(xf[a:b] - 0.5 * (before + after))))
         slope = float(np.max(np.abs(np.diff(xf[max(0, a - 3):a])), initial=0.0))
         slope = max(slope, float(np.max(np.abs(np.diff(xf[b:b + 3])), initial=0.0)))
-        if abs(after - before) > RETURN_SHARE * dev or dev < STEEP * slope:
+        if b - a > h or abs(after - before) > RETURN_SHARE * dev or dev < STEEP * slope:
             out[a:b] = False
     if out.sum() > max_share * T:
         return np.zeros(T, dtype=bool)
