@@ -7,13 +7,32 @@ target exists (``overwrite=False``), so a reader never sees a half-written log.
 
 from __future__ import annotations
 
+import json
 import os
+import tomllib
 import uuid
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from legged_tendon.measurements.log import Log
 from legged_tendon.measurements.schema import SIDECAR_SUFFIX, LogError
+
+
+def read_map_file(path: str | Path, what: str) -> dict[str, Any]:
+    """The table in a TOML (``.toml``) or JSON file (a topic map, a column map); LogError naming the file and
+    ``what`` it should be when it is missing, unparsable or not a table."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+        doc = tomllib.loads(text) if p.suffix == ".toml" else json.loads(text)
+    except FileNotFoundError:
+        raise LogError(f"{p}: {what} not found") from None
+    except (ValueError, tomllib.TOMLDecodeError) as exc:
+        raise LogError(f"{p}: not a valid {'TOML' if p.suffix == '.toml' else 'JSON'} {what} ({exc})") from None
+    if not isinstance(doc, dict):
+        raise LogError(f"{p}: a {what} is a table")
+    return doc
 
 
 def check_input(path: Path) -> None:

@@ -30,14 +30,13 @@ and the file's closest names. A ``{joint}`` pattern is only for per-joint channe
 from __future__ import annotations
 
 import difflib
-import json
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from legged_tendon.measurements._files import read_map_file
 from legged_tendon.measurements.io_csv import read_csv_table
 from legged_tendon.measurements.log import Log
 from legged_tendon.measurements.schema import CHANNELS, LogError, is_extra
@@ -93,17 +92,8 @@ def _columns(spec: Any, channel: str, names: list[str], src: str) -> list[str]:
 
 def load_column_map(path: str | Path) -> ColumnMap:
     """Parse a column map file (.toml, else JSON); LogError (one line, naming the key) for a bad one."""
-    p = Path(path)
-    src = str(p)
-    try:
-        text = p.read_text()
-        doc = tomllib.loads(text) if p.suffix == ".toml" else json.loads(text)
-    except FileNotFoundError:
-        raise LogError(f"{src}: column map not found") from None
-    except (ValueError, tomllib.TOMLDecodeError) as exc:
-        raise LogError(f"{src}: not a valid {'TOML' if p.suffix == '.toml' else 'JSON'} column map ({exc})") from None
-    if not isinstance(doc, dict):
-        raise LogError(f"{src}: a column map is a table (robot, joint_names, time, channels)")
+    src = str(path)
+    doc = read_map_file(path, "column map")
     unknown = sorted(set(doc) - TOP_KEYS)
     if unknown:
         raise LogError(f"{src}: unknown key(s) {unknown} (known: {', '.join(sorted(TOP_KEYS))})")

@@ -22,6 +22,9 @@ touched. The input log is never modified.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
@@ -78,80 +81,87 @@ def _unit(name: str) -> str:
     return f" {spec.unit}" if spec is not None and spec.unit not in ("", "1") else ""
 
 
-def blank_spikes(log: Log, source: str = "", channels: tuple[str, ...] = SPIKE_CHANNELS) -> tuple[Log, str | None]:
-    """(copy of ``log`` with NaN at each spike of ``channels``, a one-line description or None if none).
-
-    A log without spikes is returned as it is (same object)."""
-    src = source or str(log.meta.get("source", "log"))
+def _fix_columns(log: Log, channels: tuple[str, ...], fix: Callable[[np.ndarray], tuple[np.ndarray, Any] | None]
+                 ) -> tuple[dict[str, np.ndarray], list[tuple[str, int, Any]]]:
+    """Run ``fix`` on every column (float64, (T,)) of ``channels``: it returns None (column kept) or (new
+    column, info). Returns (the channels, the changed ones copied) and [("<channel> of <joint>", channel
+    index, info)] per changed column."""
     names = log.meta.get("joint_names") or []
-    t = log.channels.get("time")
     chans = dict(log.channels)
-    found: list[tuple[float, str, float, float]] = []  # (|deviation|, where, value, time)
-    total = 0
+    hits: list[tuple[str, int, Any]] = []
     for name in channels:
         arr = log.channels.get(name)
         if arr is None or arr.ndim != 2:
             continue
         new = None
         for j in range(arr.shape[1]):
-            mask = find_spikes(arr[:, j])
-            if not mask.any():
+            res = fix(np.asarray(arr[:, j], dtype=np.float64))
+            if res is None:
                 continue
             new = arr.astype(np.float64, copy=True) if new is None else new
+            new[:, j], info = res
             comps = component_names(name, arr.shape[1], names)
-            col = comps[j] if j < len(comps) else f"column {j}"
-            i = int(np.flatnonzero(mask)[np.argmax(np.abs(arr[mask, j]))])
-            when = float(t[i] - t[0]) if t is not None else float(i)
-            found.append((abs(float(arr[i, j])), f"{name} of {col}", float(arr[i, j]), when))
-            total += int(mask.sum())
-            new[mask, j] = np.nan
+            hits.append((f"{name} of {comps[j] if j < len(comps) else f'column {j}'}", j, info))
         if new is not None:
             chans[name] = new
-    if not found:
+    return chans, hits
+
+
+def blank_spikes(log: Log, source: str = "", channels: tuple[str, ...] = SPIKE_CHANNELS) -> tuple[Log, str | None]:
+    """(copy of ``log`` with NaN at each spike of ``channels``, a one-line description or None if none).
+
+    A log without spikes is returned as it is (same object)."""
+    src = source or str(log.meta.get("source", "log"))
+    t = log.channels.get("time")
+
+    def blank(x: np.ndarray) -> tuple[np.ndarray, tuple[float, float, int]] | None:
+        mask = find_spikes(x)
+        if not mask.any():
+            return None
+        i = int(np.flatnonzero(mask)[np.argmax(np.abs(x[mask]))])  # the largest, for the message
+        when = float(t[i] - t[0]) if t is not None else float(i)
+        return np.where(mask, np.nan, x), (float(x[i]), when, int(mask.sum()))
+
+    chans, hits = _fix_columns(log, channels, blank)
+    if not hits:
         return log, None
-    found.sort(reverse=True)
-    shown = "; ".join(f"{w} = {v:.4g}{_unit(w.split(' of ')[0])} at t = {s:.4g} s" for _, w, v, s in found[:3])
-    more = f" and {len(found) - 3} more column(s)" if len(found) > 3 else ""
+    hits.sort(key=lambda h: -abs(h[2][0]))
+    shown = "; ".join(f"{w} = {v:.4g}{_unit(w.split(' of ')[0])} at t = {s:.4g} s" for w, _, (v, s, _) in hits[:3])
+    more = f" and {len(hits) - 3} more column(s)" if len(hits) > 3 else ""
+    total = sum(n for _, _, (_, _, n) in hits)
     msg = (f"{src}: {total} isolated spike(s) (a sample far from both neighbours, e.g. {shown}{more}) treated "
            "as dropouts")
     return Log(chans, dict(log.meta)), msg
+
+
+def _unwrapped(x: np.ndarray, slack: float = 1e-3) -> tuple[np.ndarray, int] | None:
+    """(the column unwrapped, its number of wraps) if it is a wrapped single-turn reading, else None."""
+    good = np.isfinite(x)
+    fin = x[good]
+    if fin.size < 2:
+        return None
+    lo = -np.pi if fin.min() < -slack else 0.0  # the turn the readings lie in: [-pi, pi] or [0, 2 pi]
+    one_turn = fin.min() >= lo - slack and fin.max() <= lo + TURN + slack
+    jumps = int((np.abs(np.diff(fin)) > np.pi).sum())
+    if not (one_turn and jumps):
+        return None
+    un = np.unwrap(fin)
+    if ((un < lo - slack) | (un > lo + TURN + slack)).sum() <= SPIKE_WINDOW // 2:
+        return None  # at most a glitch's few samples beyond the turn: blank_spikes' business, not a wrap
+    out = x.copy()
+    out[good] = un
+    return out, jumps
 
 
 def unwrap_encoders(log: Log, source: str = "", channels: tuple[str, ...] = WRAP_CHANNELS) -> tuple[Log, str | None]:
     """(copy of ``log`` with wrapped single-turn encoder columns unwrapped, a one-line note or None).
 
     A column is wrapped when all its values lie in one turn ([-pi, pi] or [0, 2*pi], 1 mrad of slack), it
-    jumps by more than pi between two samples, and unwrapped it leaves that turn. A log without one is returned as it is (same object)."""
+    jumps by more than pi between two samples, and unwrapped it stays outside that turn for more samples
+    than a spike lasts (``SPIKE_WINDOW // 2``). A log without one is returned as it is (same object)."""
     src = source or str(log.meta.get("source", "log"))
-    names = log.meta.get("joint_names") or []
-    chans = dict(log.channels)
-    notes: list[str] = []
-    slack = 1e-3
-    for name in channels:
-        arr = log.channels.get(name)
-        if arr is None or arr.ndim != 2:
-            continue
-        new = None
-        for j in range(arr.shape[1]):
-            x = np.asarray(arr[:, j], dtype=np.float64)
-            fin = x[np.isfinite(x)]
-            if fin.size < 2:
-                continue
-            lo = -np.pi if fin.min() < -slack else 0.0  # the turn the readings lie in: [-pi, pi] or [0, 2 pi]
-            one_turn = fin.min() >= lo - slack and fin.max() <= lo + TURN + slack
-            jumps = int((np.abs(np.diff(fin)) > np.pi).sum())
-            if not (one_turn and jumps):
-                continue
-            un = np.unwrap(fin)
-            if ((un < lo - slack) | (un > lo + TURN + slack)).sum() <= SPIKE_WINDOW // 2:
-                continue  # at most a glitch's few samples beyond the turn: blank_spikes' business, not a wrap
-            new = arr.astype(np.float64, copy=True) if new is None else new
-            new[np.isfinite(x), j] = un
-            comps = component_names(name, arr.shape[1], names)
-            notes.append(f"{name} of {comps[j] if j < len(comps) else f'column {j}'} ({jumps} wrap(s))")
-        if new is not None:
-            chans[name] = new
-    if not notes:
+    chans, hits = _fix_columns(log, channels, _unwrapped)
+    if not hits:
         return log, None
-    return Log(chans, dict(log.meta)), (f"{src}: single-turn encoder reading(s) that wrap at one turn, unwrapped: "
-                                        f"{', '.join(notes)}")
+    notes = ", ".join(f"{w} ({n} wrap(s))" for w, _, n in hits)
+    return Log(chans, dict(log.meta)), f"{src}: single-turn encoder reading(s) that wrap at one turn, unwrapped: {notes}"

@@ -11,7 +11,6 @@ from __future__ import annotations
 import html
 import json
 import time
-import tomllib
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -23,7 +22,7 @@ from legged_tendon.actuator.spec import effects_from_params
 from legged_tendon.assets.actuator_params import ActuatorParams, load_actuator_params
 from legged_tendon.assets.robot_params import robot_dir
 from legged_tendon.measurements import Log, LogError, LogWarning, read_log, validate_log
-from legged_tendon.measurements._files import check_input
+from legged_tendon.measurements._files import check_input, read_map_file
 from legged_tendon.measurements.clean import clean_log
 from legged_tendon.measurements.column_map import ColumnMap, load_column_map, read_mapped_csv
 from legged_tendon.measurements.concat import concat_logs
@@ -67,15 +66,7 @@ def load_topic_map(path: str | Path) -> tuple[dict, list[str] | None]:
     ...}}, "joint_names": [...]}`` (see ``measurements.io_mcap``); a file without "channels" is the topic map
     itself. LogError names the file and the problem."""
     p = Path(path)
-    try:
-        text = p.read_text()
-        doc = tomllib.loads(text) if p.suffix == ".toml" else json.loads(text)
-    except FileNotFoundError:
-        raise LogError(f"{p}: topic map not found") from None
-    except (ValueError, tomllib.TOMLDecodeError) as exc:
-        raise LogError(f"{p}: not a valid {'TOML' if p.suffix == '.toml' else 'JSON'} topic map ({exc})") from None
-    if not isinstance(doc, dict):
-        raise LogError(f"{p}: a topic map is a table of channels")
+    doc = read_map_file(p, "topic map")
     channels = doc.get("channels", doc)
     names = doc.get("joint_names")
     if names is not None and (not isinstance(names, list) or not all(isinstance(n, str) for n in names)):
