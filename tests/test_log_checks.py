@@ -35,7 +35,24 @@ def test_a_joint_torque_sensor_mounted_the_other_way_round_is_named(log, params)
     tj = log["tau_j"].copy()
     tj[:, j] *= -1.0
     (w,) = _warn(prepare(log.with_channels({"tau_j": tj}), params, ReplayConfig()), "sign convention")
-    assert f"tau_j of {KNEE} is -" in w and "x (A tau_m)" in w
+    assert f"tau_j of {KNEE} is -" in w and "x (A tau_m)" in w and w.endswith(
+        "(left out of the fit; flip its sign in the logger, or with scale = -1 in a column map, to use it: "
+        "docs/log_schema.md)")
+    data = prepare(log.with_channels({"tau_j": tj}), params, ReplayConfig())
+    assert data.left_out["tau_j"].tolist() == [k == j for k in range(log.num_joints)]
+    assert not data.left_out["tau_m"].any() and not _warn(data, "holds one value")
+    tm = log["tau_m"].copy()
+    tm[:, j] *= -1.0
+    data_m = prepare(log.with_channels({"tau_m": tm}), params, ReplayConfig())
+    (wm,) = _warn(data_m, "x the commanded torque")
+    assert f"tau_m of {KNEE} is -" in wm and "(left out of the fit;" in wm
+    assert data_m.left_out["tau_m"].tolist() == [k == j for k in range(log.num_joints)]
+    hip = log.joint_names.index("left_hip_pitch")  # couples into the knee: its flip is no joint-sensor slip
+    tm = log["tau_m"].copy()
+    tm[:, hip] *= -1.0
+    data_h = prepare(log.with_channels({"tau_m": tm}), params, ReplayConfig())
+    assert not data_h.left_out["tau_j"].any() and not _warn(data_h, "x (A tau_m)")
+    assert data_h.left_out["tau_m"].tolist() == [k == hip for k in range(log.num_joints)]
     no_tm = log.with_channels({"tau_j": tj}).subset([c for c in log.channels if c != "tau_m"])
     (w2,) = _warn(prepare(no_tm, params, ReplayConfig()), "sign convention")  # judged against A tau_cmd then
     assert f"tau_j of {KNEE} is -" in w2 and "x (A tau_cmd)" in w2
@@ -47,7 +64,9 @@ def test_dead_channels_are_named_and_a_dead_torque_channel_is_left_out(log, para
     mp[:, j] = 0.25
     (w,) = _warn(prepare(log.with_channels({"m_pos": mp}), params, ReplayConfig()), "holds one value")
     assert w.endswith(f"m_pos of {KNEE} holds one value (0.25 rad) for the whole log: a dead sensor or a channel "
-                      "that was never filled? (the fit compares it as measured)")
+                      "that was never filled? (its encoder error left out of the fit)")
+    assert prepare(log.with_channels({"m_pos": mp}), params, ReplayConfig()).left_out["enc_err"].tolist() == [
+        k == j for k in range(log.num_joints)]
     data = prepare(log.with_channels({"tau_j": np.zeros_like(log["tau_j"])}), params, ReplayConfig())
     (w2,) = _warn(data, "holds one value")
     assert "tau_j of every joint holds one value (0 N*m)" in w2 and "(left out of the fit)" in w2
@@ -68,3 +87,30 @@ def test_torques_in_milli_newton_metres_are_named(log, params):
     (w2,) = _warn(cmd_only, "x the motor's peak torque")
     assert "tau_cmd of every joint" in w2
     assert not _warn(prepare(log, params, ReplayConfig()), "x the motor's peak torque")
+
+
+def test_one_dead_torque_column_is_left_out_of_the_fit_and_of_the_all_row(log, params):
+    """One joint's torque sensor reads 0 for the whole log: that column gets no noise scale (the fit and every
+    test leave it out) and the compare table's "all" row is the fit % of the other columns alone."""
+    from legged_tendon.sysid.compare import compare_prediction
+    from legged_tendon.sysid.metrics import fit_percent
+    from legged_tendon.sysid.model import usable_columns
+    from legged_tendon.sysid.replay import ActuatorBackend, prediction_of
+    j = log.joint_names.index(KNEE)
+    tj = log["tau_j"].copy()
+    tj[:, j] = 0.0
+    backend = ActuatorBackend(params)
+    data = prepare(log.with_channels({"tau_j": tj}), params, ReplayConfig())
+    (w,) = _warn(data, "holds one value")
+    assert w.endswith(f"tau_j of {KNEE} holds one value (0 N*m) for the whole log: a dead sensor or a channel "
+                      "that was never filled? (left out of the fit)")
+    model = backend.model(data)
+    assert not np.isfinite(data.sigma["tau_j"][j]) and np.isfinite(np.delete(data.sigma["tau_j"], j)).all()
+    assert ("tau_j", j) not in usable_columns(data) and ("tau_m", j) in usable_columns(data)
+    pred = prediction_of(model)
+    row = compare_prediction(pred).fit("tau_j", "all", "held")
+    live = [k for k in range(log.num_joints) if k != j]
+    h = data.held
+    assert row == pytest.approx(fit_percent(pred.measured["tau_j"][h][:, live], pred.predicted["tau_j"][h][:, live]))
+    assert row > 90.0  # the nominal model on its own generator's log: the dead column would pull it far down
+    assert fit_percent(pred.measured["tau_j"][h], pred.predicted["tau_j"][h]) < row - 5.0

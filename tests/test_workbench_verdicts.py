@@ -61,3 +61,32 @@ def test_joint_encoder_scale_is_named_not_a_coupling_error(params):
     assert res.verdict.status == "done", res.verdict.text
     est = res.fit.estimate("joint_encoder_scale@left_knee_pitch", "s")
     assert est.ci[0] <= 0.02 <= est.ci[1], est
+
+
+def test_a_command_delay_is_a_delay_not_a_motor_lag(params):
+    """4 ms of latency on one coupled motor (the left ankle's): the library's delay, fitted to 4 ms (its cost has a
+    local minimum in every sample interval, so a gradient from d = 0 stops at 1.3 ms and a first-order lag wins)."""
+    res = _loop(params, [{"name": "delay", "joint": "left_ankle_pitch", "d": 0.004}], seed=0)
+    accepted = [s.label for s in res.ladder[1:] if s.accepted]
+    assert accepted == ["+ delay@left_ankle_pitch"], accepted
+    assert res.verdict.status == "done", res.verdict.text
+    est = res.fit.estimate("delay@left_ankle_pitch", "d")
+    assert est.ci[0] <= 0.004 <= est.ci[1] and abs(est.value - 0.004) < 2e-4, est
+
+
+def test_a_latency_of_every_motor_is_fitted_on_every_motor(params):
+    """The same 4 ms on all ten motors: on the tendon-coupled pitch motors a delay of one motor alone makes the
+    joint torques worse, so only the effect on every motor at once explains the log."""
+    from legged_tendon.sysid.data import ReplayConfig
+    from legged_tendon.sysid.replay import ActuatorBackend
+    from legged_tendon.sysid.workflow import run_loop
+
+    log, _ = make_plant_log([], seconds=10.0, seed=4, command_delay=0.004)
+    res = run_loop(ActuatorBackend(params, (), ReplayConfig()).model(log), max_rounds=3)
+    accepted = [s.label for s in res.ladder[1:] if s.accepted]
+    assert accepted == ["+ delay@every motor"], accepted
+    assert res.verdict.status == "done", res.verdict.text
+    assert sorted(i.joint for i in res.model.instances) == list(range(10))
+    for name in log.joint_names:
+        est = res.fit.estimate(f"delay@{name}", "d")
+        assert est.ci[0] <= 0.004 <= est.ci[1], est

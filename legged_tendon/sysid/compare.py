@@ -74,13 +74,14 @@ def compare_prediction(pred: Prediction) -> CompareResult:
     names = list(pred.joint_names)
     for ch in pred.measured:
         y, yh = pred.measured[ch], pred.predicted[ch]
+        live = ~pred.left_out.get(ch, np.zeros(y.shape[1], dtype=bool))  # "all": without dead or flipped sensors
         for split in SPLITS:
             m = pred.splits[split]
             for ph in ["all"] + [p for p in phases if p != "all"]:
                 mm = m if ph == "all" else m & (pred.phases == ph)
                 if mm.sum() < 2:
                     continue
-                rows.append(_row(ch, "all", split, ph, y[mm], yh[mm]))
+                rows.append(_row(ch, "all", split, ph, y[mm][:, live], yh[mm][:, live]))
                 for j, name in enumerate(names):
                     rows.append(_row(ch, name, split, ph, y[mm, j], yh[mm, j]))
     checks = []
@@ -92,7 +93,7 @@ def compare_prediction(pred: Prediction) -> CompareResult:
 
 def _row(ch: str, joint: str, split: str, phase: str, y: np.ndarray, yh: np.ndarray) -> dict:
     return {"channel": ch, "joint": joint, "split": split, "phase": phase, "fit": fit_percent(y, yh),
-            "rms": float(np.sqrt(np.mean((y - yh) ** 2))), "n": int(y.shape[0])}
+            "rms": float(np.sqrt(np.mean((y - yh) ** 2))) if y.size else float("nan"), "n": int(y.shape[0])}
 
 
 def compare(log: Log, backend: Backend) -> CompareResult:

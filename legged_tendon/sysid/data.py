@@ -48,7 +48,7 @@ from legged_tendon.measurements.clean import clean_log
 from legged_tendon.measurements.dropouts import describe_dropouts
 from legged_tendon.measurements.gaps import describe_gaps, gap_starts
 from legged_tendon.measurements.joint_order import to_robot_order
-from legged_tendon.sysid.log_checks import dead_channel, unit_warnings
+from legged_tendon.sysid.log_checks import dead_channel, dead_columns, flipped_columns, unit_warnings
 from legged_tendon.sysid.metrics import robust_sigma
 from legged_tendon.sysid.phases import phase_labels
 
@@ -128,6 +128,9 @@ class ReplayData:
         delay_samples: the sensor delay in samples.
         q_meas, qd_meas: joint position and velocity as logged, aligned (before the state estimate).
         sigma: channel -> (D,) noise scale per column (set by the model: inf = column unused).
+        left_out: channel -> (D,) True for a column that no fit or test uses: its sensor is dead (a torque column,
+            or the encoder error of a motor encoder, that holds one value for the whole log while the joints move)
+            or its sign convention is flipped (log_checks.flipped_columns).
     """
 
     log: Log
@@ -145,6 +148,7 @@ class ReplayData:
     qd_meas: np.ndarray | None = None
     sigma: dict[str, np.ndarray] = field(default_factory=dict)
     warnings: tuple[str, ...] = ()
+    left_out: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -276,6 +280,8 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
             measured[c] = m_pos - joint_to_motor_pos(q_meas, A, L)
         else:
             measured[c] = _shift_back(log[c], n)
+    flipped = flipped_columns(log, params, raw)
+    left_out = {c: dead_columns(log, "m_pos" if c == "enc_err" else c) | flipped.get(c, False) for c in measured}
     T = log.num_samples
     valid = np.ones(T, dtype=bool)
     valid[0] = False
@@ -312,7 +318,7 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
     return ReplayData(log=log, params=params, config=config, inputs=inputs, measured=measured, valid=valid,
                       train=train, held=held, phases=phases,
                       bound={k: bound[k] for k in ("tau_m_bound", "tau_m_bound_lo", "tau_j_safe", "tau_j_safe_lo")},
-                      delay_samples=n, q_meas=q_meas, qd_meas=qd_meas, warnings=tuple(warnings))
+                      delay_samples=n, q_meas=q_meas, qd_meas=qd_meas, warnings=tuple(warnings), left_out=left_out)
 
 
 def state_estimate(q_meas: np.ndarray, qd_meas: np.ndarray, dt: float, config: ReplayConfig

@@ -67,23 +67,12 @@ def unit_warnings(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray], 
                    "motor's peak torque (99th percentile of |value|): logged in mN*m (or A, or raw counts) instead "
                    "of N*m?")
     if "tau_m" in log:  # the applied torque follows the (clipped) command: a sign or unit slip shows as its slope
-        peak = np.tile(params.peak_torque, L)
-        cmd = np.clip(raw["tau_cmd"], -peak, peak)
-        tm = log["tau_m"]
-        flipped, scaled = [], []
-        for j in range(D):
-            inside = np.abs(raw["tau_cmd"][:, j]) < 0.9 * peak[j]  # the slope of the unclipped samples: a unit slip
-            rows = inside if inside.sum() >= 20 else np.ones(len(inside), dtype=bool)  # shows as its factor
-            x, y = cmd[rows, j] - cmd[rows, j].mean(), tm[rows, j] - tm[rows, j].mean()
-            if np.std(x) > 1e-3 and np.std(y) > 1e-3:
-                slope = float(x @ y / (x @ x))
-                if slope < -0.5:
-                    flipped.append((j, slope))
-                elif slope > 20.0 or 0.0 < slope < 0.05:
-                    scaled.append((j, slope))
+        slopes = _tau_m_slopes(log, params, raw)
+        flipped = [(j, v) for j, v in slopes if v < -0.5]
+        scaled = [(j, v) for j, v in slopes if v > 20.0 or 0.0 < v < 0.05]
         if flipped:
             out.append(f"{src}: tau_m of {_joints(log, flipped)} is {_span(flipped)} x the commanded torque (about 1 "
-                       "expected): sign convention flipped for this motor?")
+                       f"expected): sign convention flipped for this motor? ({FLIP_FATE})")
         if scaled:
             out.append(f"{src}: tau_m of {_joints(log, scaled)} is {_span(scaled)} x the commanded torque (about 1 "
                        "expected): another unit (mN*m, A of current) or scale than N*m?")
@@ -97,32 +86,78 @@ def unit_warnings(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray], 
                    "without tendon stretch): motor-encoder zero not calibrated against the joint encoders? (the "
                    "encoder_offset effect fits it)")
     if "tau_j" in log:  # the joint torque follows A tau_m (or the clipped command A tau_cmd without tau_m)
-        tm = log["tau_m"] if "tau_m" in log else np.clip(raw["tau_cmd"], -np.tile(params.peak_torque, L),
-                                                         np.tile(params.peak_torque, L))
-        tj = log["tau_j"]
-        pred = np.einsum("ij,tlj->tli", A, tm.reshape(-1, L, params.joints_per_leg)).reshape(tm.shape)
+        ratios = _tau_j_ratios(log, params, raw)
         k = np.tile(params.k, L)
-        against = "A tau_m" if "tau_m" in log else "A tau_cmd"
-        flipped = []
-        M = params.joints_per_leg
-        dead_legs = {j // M for j in range(D) if np.ptp(tm[:, j]) == 0.0}  # a dead motor column: no ratio to judge
-        for j in range(D):
-            x, y = pred[:, j], tj[:, j]
-            if j // M not in dead_legs and np.std(x) > 1e-3 and np.std(y) > 1e-3:
-                ratio = float(x @ y / (x @ x))
-                if ratio < -0.5:
-                    flipped.append((j, ratio))
-                if "tau_m" not in log:
-                    continue
-                for fac, what in ((1.0 / k[j], "tau_j looks like a motor-side torque"),
-                                  (k[j], "tau_m looks like a joint-side torque")):
-                    if k[j] != 1.0 and abs(ratio - fac) < 0.15 * fac:
-                        out.append(f"{src}: tau_j of {log.joint_names[j]} is {ratio:.3g} x (A tau_m) (1 expected, gear "
-                                   f"ratio {k[j]:g}): {what}?")
+        for j, ratio in ratios if "tau_m" in log else ():
+            for fac, what in ((1.0 / k[j], "tau_j looks like a motor-side torque"),
+                              (k[j], "tau_m looks like a joint-side torque")):
+                if k[j] != 1.0 and abs(ratio - fac) < 0.15 * fac:
+                    out.append(f"{src}: tau_j of {log.joint_names[j]} is {ratio:.3g} x (A tau_m) (1 expected, gear "
+                               f"ratio {k[j]:g}): {what}?")
+        flipped = [(j, v) for j, v in ratios if v < -0.5]
         if flipped:
+            against = "A tau_m" if "tau_m" in log else "A tau_cmd"
             out.append(f"{src}: tau_j of {_joints(log, flipped)} is {_span(flipped)} x ({against}) (about 1 expected): "
-                       "the joint-torque sensor's sign convention flipped?")
+                       f"the joint-torque sensor's sign convention flipped? ({FLIP_FATE})")
     return out + dead_channel_warnings(log, src)
+
+
+FLIP_FATE = ("left out of the fit; flip its sign in the logger, or with scale = -1 in a column map, to use it: "
+             "docs/log_schema.md")
+
+
+def _tau_m_slopes(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray]) -> list[tuple[int, float]]:
+    """(column, slope of tau_m on the clipped command) for the motors whose two signals both vary; the slope is
+    taken on the samples whose command is inside 0.9 x the peak (the unclipped ones) when there are >= 20."""
+    peak = np.tile(params.peak_torque, log.num_joints // params.joints_per_leg)
+    cmd = np.clip(raw["tau_cmd"], -peak, peak)
+    tm = log["tau_m"]
+    out = []
+    for j in range(log.num_joints):
+        inside = np.abs(raw["tau_cmd"][:, j]) < 0.9 * peak[j]
+        rows = inside if inside.sum() >= 20 else np.ones(len(inside), dtype=bool)
+        x, y = cmd[rows, j] - cmd[rows, j].mean(), tm[rows, j] - tm[rows, j].mean()
+        if np.std(x) > 1e-3 and np.std(y) > 1e-3:
+            out.append((j, float(x @ y / (x @ x))))
+    return out
+
+
+def _tau_j_ratios(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray]) -> list[tuple[int, float]]:
+    """(column, least-squares factor of tau_j on A tau_m, or on A times the clipped command without tau_m) for the
+    joints whose two signals both vary and whose leg has no dead motor column (no ratio to judge there); a motor
+    whose tau_m runs against its command enters with its clipped command instead (a flipped motor sensor is not
+    the joint sensor's slip)."""
+    L = log.num_joints // params.joints_per_leg
+    M = params.joints_per_leg
+    peak = np.tile(params.peak_torque, L)
+    cmd = np.clip(raw["tau_cmd"], -peak, peak)
+    tm = cmd
+    if "tau_m" in log:
+        tm = log["tau_m"].copy()
+        for j, v in _tau_m_slopes(log, params, raw):
+            if v < -0.5:
+                tm[:, j] = cmd[:, j]
+    pred = np.einsum("ij,tlj->tli", params.torque_map(), tm.reshape(-1, L, M)).reshape(tm.shape)
+    tj = log["tau_j"]
+    dead_legs = {j // M for j in range(log.num_joints) if np.ptp(tm[:, j]) == 0.0}
+    out = []
+    for j in range(log.num_joints):
+        x, y = pred[:, j], tj[:, j]
+        if j // M not in dead_legs and np.std(x) > 1e-3 and np.std(y) > 1e-3:
+            out.append((j, float(x @ y / (x @ x))))
+    return out
+
+
+def flipped_columns(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Channel -> (D,) True for the torque columns whose sign convention is flipped (unit_warnings names them):
+    tau_m against the command, tau_j against A tau_m (or A tau_cmd), a factor below -0.5."""
+    out = {}
+    for name, fn in (("tau_m", _tau_m_slopes), ("tau_j", _tau_j_ratios)):
+        if name in log:
+            mask = np.zeros(log.num_joints, dtype=bool)
+            mask[[j for j, v in fn(log, params, raw) if v < -0.5]] = True
+            out[name] = mask
+    return out
 
 
 DEAD_CHANNELS = ("q", "m_pos", "tau_m", "tau_j", "tau_cmd")
@@ -143,17 +178,24 @@ def dead_channel_warnings(log: Log, src: str) -> list[str]:
             continue
         unit = CHANNELS[name].unit
         which = _joints(log, dead)
-        fate = ("left out of the fit" if len(dead) == arr.shape[1] and name in ("tau_m", "tau_j")
-                else "the fit compares it as measured")
+        fate = {"tau_m": "left out of the fit", "tau_j": "left out of the fit",
+                "m_pos": "its encoder error left out of the fit"}.get(name, "the replay takes it as logged")
         out.append(f"{src}: {name} of {which} holds one value ({_span(dead)} {unit}) for the whole log: a dead sensor "
                    f"or a channel that was never filled? ({fate})")
     return out
 
 
+def dead_columns(log: Log, name: str) -> np.ndarray:
+    """(D,) True for the columns of channel ``name`` that hold one value for the whole log while its joints move
+    (see dead_channel_warnings); all False when the channel is absent or nothing moves."""
+    if name not in log or not _moves(log):
+        return np.zeros(log.num_joints, dtype=bool)
+    return np.ptp(log[name], axis=0) == 0.0
+
+
 def dead_channel(log: Log, name: str) -> bool:
-    """True when every column of channel ``name`` holds one value for the whole log while its joints move (see
-    dead_channel_warnings)."""
-    return name in log and _moves(log) and bool(np.all(np.ptp(log[name], axis=0) == 0.0))
+    """True when every column of channel ``name`` is dead (dead_columns)."""
+    return name in log and bool(np.all(dead_columns(log, name)))
 
 
 def _moves(log: Log) -> bool:

@@ -82,7 +82,7 @@ def estimate_sigma(data: ReplayData, residual: dict[str, np.ndarray]) -> dict[st
     """Noise scale per channel and column from a model residual on the valid samples (inf: unusable).
 
     A column is unusable when it carries neither signal nor noise (e.g. an encoder error that is
-    exactly zero in a simulated log).
+    exactly zero in a simulated log) or when the log's checks left it out (``data.left_out``: a dead sensor, a flipped sign).
     """
     out = {}
     for c, r in residual.items():
@@ -90,7 +90,8 @@ def estimate_sigma(data: ReplayData, residual: dict[str, np.ndarray]) -> dict[st
         s = robust_sigma(rv)
         y = data.measured[c][data.valid]
         scale = np.maximum(np.abs(y).max(axis=0), 1e-300)
-        out[c] = np.where(s > 1e-9 * scale, s, np.inf)
+        out_ = data.left_out.get(c, np.zeros(s.shape, dtype=bool))
+        out[c] = np.where((s > 1e-9 * scale) & ~out_, s, np.inf)
     return out
 
 

@@ -36,6 +36,8 @@ class Prediction:
         units: channel -> unit.
         checks: extra channel comparisons (same shape convention), e.g. the recomputed clip bound
             against the logged one: name -> (measured, predicted, mask).
+        left_out: channel -> (D,) True for a column that the log's checks left out (a dead sensor, a flipped sign):
+            not in the channel's "all" row.
     """
 
     backend: str
@@ -46,6 +48,7 @@ class Prediction:
     phases: np.ndarray
     units: dict[str, str] = field(default_factory=dict)
     checks: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=dict)
+    left_out: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 @runtime_checkable
@@ -95,7 +98,7 @@ def prediction_of(model: Model, backend: str = "actuator") -> Prediction:
             checks[c] = (d.log[c], d.bound[c], d.valid)
     return Prediction(backend=backend, joint_names=d.joint_names, measured=dict(d.measured),
                       predicted=model.outputs(), splits={"train": d.train, "held": d.held}, phases=d.phases,
-                      units={c: UNITS[c] for c in d.measured}, checks=checks)
+                      units={c: UNITS[c] for c in d.measured}, checks=checks, left_out=dict(d.left_out))
 
 
 def residual_rms(pred: Prediction, split: str = "held") -> dict[str, np.ndarray]:

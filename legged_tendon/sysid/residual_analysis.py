@@ -14,12 +14,14 @@ harmonic, least squares for a lag vector, class means for the contact phase. The
 of a regressor is ``1 - SSE_held(fit) / SSE_held(training mean)``: chance fits explain nothing on held-out
 data, so a share above ``min_share`` (default 10 %) names what the residual depends on. The best two
 regressors of a column are combined additively (backfitting) into its *structured residual*, the part
-the adequacy check compares a library effect's held-out gain with.
+the adequacy check compares a library effect's held-out gain with. When a regressor of another quantity
+explains as much as the best one (time and the heat put into a motor rise together under a steady
+excitation), the finding names both and what excitation would tell them apart.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -44,6 +46,8 @@ class Finding:
         explained: share of the held-out residual variance the fit explains (0..1).
         amplitude: standard deviation of the fitted component on the held-out samples (channel units).
         plot: {"x", "y", "xlabel", "ylabel"} (residual against the regressor, binned) for the report.
+        rivals: regressors of other quantities that explain as much (within TIE_SHARE) on this log, as
+            (description, share, what would tell them apart): the log cannot say which of them it is.
     """
 
     channel: str
@@ -55,6 +59,7 @@ class Finding:
     explained: float
     amplitude: float
     plot: dict[str, Any] = field(default_factory=dict)
+    rivals: tuple[tuple[str, float, str], ...] = ()
 
     @property
     def text(self) -> str:
@@ -62,8 +67,37 @@ class Finding:
             what = f"is periodic in {self.regressor}, {self.detail}"
         else:
             what = f"depends on {self.regressor}" + (f" ({self.detail})" if self.detail else "")
-        return (f"{self.channel} residual of {self.joint} {what}, {self.amplitude:.3g} {UNITS.get(self.channel, '')}, "
-                f"explains {100 * self.explained:.0f} % of the held-out residual")
+        out = (f"{self.channel} residual of {self.joint} {what}, {self.amplitude:.3g} {UNITS.get(self.channel, '')}, "
+               f"explains {100 * self.explained:.0f} % of the held-out residual")
+        for desc, share, apart in self.rivals:
+            out += (f"; or on {desc} ({100 * share:.0f} %): the two move together in this log, {apart}")
+        return out
+
+
+# Regressors that describe one quantity (a rival must be another quantity), and what tells two apart.
+QUANTITY = {"q": "joint angle", "joint_angle_harmonic": "joint angle", "qd": "velocity", "sign_qd": "velocity",
+            "abs_qd": "velocity", "command": "command", "torque": "command", "lagged_command": "command",
+            "heat_x_command": "command", "time": "time", "heat": "heat"}
+APART = {frozenset({"time", "heat"}): "a pause with the motor unloaded (time passes, no heat) tells them apart"}
+APART_DEFAULT = "an excitation that changes one without the other tells them apart"
+TIE_SHARE = 0.03  # rivals: within 3 % of the best share (relative), 2 percentage points at least
+
+
+def _rivals(rows: list[Finding]) -> tuple[tuple[str, float, str], ...]:
+    """The rivals of rows[0] (rows sorted best first): the best regressor of each other quantity that explains
+    as much as it within the tie margin."""
+    best = rows[0]
+    group = lambda f: QUANTITY.get(f.key, f.key)
+    seen, out = {group(best)}, []
+    tol = max(0.02, TIE_SHARE * best.explained)
+    for f in rows[1:]:
+        if f.explained < best.explained - tol:
+            break
+        if group(f) in seen:
+            continue
+        seen.add(group(f))
+        out.append((f.regressor, f.explained, APART.get(frozenset({best.key, f.key}), APART_DEFAULT)))
+    return tuple(out)
 
 
 @dataclass
@@ -234,6 +268,8 @@ def analyse(model: Model, *, min_share: float = 0.10, columns: list[tuple[str, i
             rows.append(Finding(ch, data.joint_names[col], col, desc, key, detail, max(share, 0.0), amp, plot))
             fits[key] = f_all
         rows.sort(key=lambda f: -f.explained)
+        if rows and rows[0].explained >= min_share:
+            rows[0] = replace(rows[0], rivals=_rivals(rows))
         by_col[(ch, col)] = rows
         structured[(ch, col)] = _additive_share(y, trm, hem, [fits[f.key] for f in rows[:2]])
         findings += [f for f in rows[:1] if f.explained >= min_share]

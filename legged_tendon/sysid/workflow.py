@@ -8,6 +8,8 @@
         strategy "grouped": for the top effects (at most ``tries`` names): add the effect on every joint
                             where it is significant, refit jointly, drop members fitted at their null;
                             of the groups accepted keep the one with the largest margin
+        either strategy:    a motor effect significant at two joints or more is also tried on every
+                            motor (every_motor: a latency of the whole bus)
         accepted = the held-out weighted RSS falls by more than 2 per added parameter
         stop when nothing is significant or no candidate is accepted
 
@@ -289,6 +291,35 @@ def _try_group(nominal: Model, model: Model, group: list, names: Sequence[str], 
     return model.with_instances(fit.instances), fit
 
 
+EVERY = "@every motor"
+
+
+def every_motor(model: Model, sig: Sequence) -> tuple[str, list] | None:
+    """The top significant motor effect on every motor that does not carry it yet, all from the top candidate's
+    parameters (a bus latency or one driver model is common to every motor): (label, candidates), or None when
+    the top effect is not a motor effect or is significant at fewer than 2 joints.
+
+    On motors coupled by the tendons the effect on one motor alone can make the joint torques worse (their
+    commands move together, and A mixes them), so it is never significant there although every motor has it;
+    fitted on all of them at once it is."""
+    top = sig[0]
+    eff = top.effect
+    if eff.index != "motor" or sum(c.name == top.name for c in sig) < 2:
+        return None
+    have = {i.joint for i in model.instances if i.effect.name == top.name}
+    cols = usable_columns(model.data)
+    group = []
+    for j in range(model.data.inputs.D):
+        if j in have or not eff.applicable(model.data.inputs, j):
+            continue
+        touched = affected_columns(model, eff, j, cols)
+        if touched:
+            group.append(replace(top, joint=j, label=f"{top.name}@{model.data.joint_names[j]}", columns=touched))
+    if {c.joint for c in group} <= {c.joint for c in sig if c.name == top.name}:
+        return None  # every motor without it is significant already: the single candidates cover it
+    return f"+ {top.name}{EVERY}", group
+
+
 MIN_EFFECT_SHARE = 0.5   # a library effect must explain this share of the structured residual it touches
 EQUAL_RSS = 0.02         # two explanations whose held-out RSS differ by less than this share (plus the noise's
                          # own fluctuation, 3 sqrt(2 n)) are ambiguous
@@ -323,8 +354,12 @@ def structure_share(model: Model, new: Model, cols: Sequence[tuple[str, int]], r
 
 
 def _variants(a: list, b: list) -> bool:
-    """Two candidate groups on the same joints at the same stages (e.g. Coulomb + viscous vs Stribeck)."""
+    """Two candidate groups on the same joints at the same stages (e.g. Coulomb + viscous vs Stribeck), or one
+    effect on some joints and on more of them (a single candidate and the effect on every motor)."""
     ja, jb = {c.joint for c in a}, {c.joint for c in b}
+    names = {c.name for c in a} | {c.name for c in b}
+    if len(names) == 1 and (ja <= jb or jb <= ja):
+        return True
     sa, sb = set(a[0].effect.stages), set(b[0].effect.stages)
     return ja == jb and sa == sb and set(a[0].effect.channels) == set(b[0].effect.channels)
 
@@ -415,10 +450,13 @@ def run_loop(model: Model, *, strategy: str = "single", max_rounds: int | None =
                      for n in order]
         else:
             cands = [(f"+ {c.label}", [c]) for c in sig[:tries]]
+        every = every_motor(model, sig)
+        if every is not None:
+            cands.append(every)
         passing: list[tuple[Model, LadderStep, list]] = []
         for label, group in cands:
             say(f"refitting with {label[2:]} (+{sum(len(c.effect.params) for c in group)} parameters)")
-            tried = _try_group(nominal, model, group, names, grouped)
+            tried = _try_group(nominal, model, group, names, grouped or label.endswith(EVERY))
             if tried is None:
                 continue
             new, fit = tried

@@ -72,6 +72,10 @@ class Delay(Effect):
     stages = ("command",)
     index = "motor"
     params = (Param("d", "s", 0.0, DELAY_MAX, 0.0, ((0.004, 0.02),), doc="command transport delay"),)
+    # the cost is piecewise quadratic in d (linear interpolation between samples): a local minimum in every
+    # sample interval, so the screening and the fit's start search a grid of d instead of following a gradient
+    screen = "profile"
+    profile_param = "d"
     channels = ("tau_m", "tau_j", "enc_err")
     description = ("The motor applies the command d seconds late (bus and driver latency): u'(t) = u(t - d), "
                    "fractional delays by linear interpolation; the first sample is held before the log starts.")
