@@ -62,6 +62,12 @@ Hidden effects (``{"name", "joint", params...}``; formulas written here, not the
     encoder_scale    s           the joint encoder reads (1 + s) q
     delay            d           motor ``joint`` applies the command d seconds late (rounded to 0.5 ms);
                                  ``command_delay`` of make_plant_log delays every motor (default 0)
+    cogging          amplitude, n, phase
+                                 motor ``joint``'s shaft carries amplitude sin(n theta_m + phase), theta_m = (A^T q)
+                                 of that motor: a torque of the magnets, so the current sensor does not see it
+    thermal          alpha, tau  motor ``joint``'s torque per ampere falls as its winding heats: the torque is
+                                 tau_app (1 - alpha H), dH/dt = (tau_app^2 - H) / tau (exact at 2 kHz, cold start);
+                                 the driver keeps the current, so the current sensor does not see it
 
 Command line (writes the log with ``legged_tendon.measurements.write_log``; the format follows the suffix of
 ``--out``: .csv + its .meta.json sidecar, .npz, .h5, .parquet)::
@@ -132,6 +138,9 @@ EFFECTS: dict[str, tuple[dict[str, float], dict[str, str], str | None]] = {
     "drift": ({"rate": 0.1, "offset": 0.0}, {"rate": "N*m/s", "offset": "N*m"}, None),
     "encoder_scale": ({"s": 0.02}, {"s": "1"}, "joint_encoder_scale"),
     "delay": ({"d": 0.004}, {"d": "s"}, "delay"),
+    "cogging": ({"amplitude": 0.8, "n": 6.0, "phase": 0.0}, {"amplitude": "N*m", "n": "1/rev", "phase": "rad"},
+                "cogging"),
+    "thermal": ({"alpha": 0.002, "tau": 5.0}, {"alpha": "1/(N*m)^2", "tau": "s"}, "thermal_derating"),
 }
 
 
@@ -209,6 +218,10 @@ def resolve_effects(effects: list[dict[str, Any]]) -> list[dict[str, Any]]:
             raise ValueError(f"joint_periodic: period must be > 0 rad, got {params['period']}")
         if name in ("delay",) and not 0 <= params["d"] < 0.1:
             raise ValueError(f"delay: d must be in [0, 0.1) s, got {params['d']}")
+        if name == "cogging" and not (params["n"] >= 1 and params["n"] == round(params["n"])):
+            raise ValueError(f"cogging: n must be a whole number >= 1 per revolution, got {params['n']}")
+        if name == "thermal" and not (params["alpha"] >= 0 and params["tau"] > 0):
+            raise ValueError(f"thermal: need alpha >= 0 and tau > 0 s, got {params}")
         if name in ("coulomb_viscous", "dead_zone") and min(params.values()) < 0:
             raise ValueError(f"{name}: parameters must be >= 0, got {params}")
         out.append({"name": name, "joint": JOINT_NAMES[j], "joint_index": j, "params": params,
@@ -228,6 +241,9 @@ class Effects:
         self.drift_offset = np.zeros(D)
         self.enc_scale = np.zeros(D)
         self.delay_s = np.full(D, float(command_delay))
+        self.cogging: list[tuple[int, float, float, float]] = []
+        self.th_alpha = np.zeros(D)
+        self.th_tau = np.ones(D)
         for e in truth:
             j, p = e["joint_index"], e["params"]
             n = e["name"]
@@ -245,6 +261,10 @@ class Effects:
                 self.enc_scale[j] += p["s"]
             elif n == "delay":
                 self.delay_s[j] += p["d"]
+            elif n == "cogging":
+                self.cogging.append((j, p["amplitude"], p["n"], p["phase"]))
+            elif n == "thermal":
+                self.th_alpha[j], self.th_tau[j] = p["alpha"], p["tau"]
         self.delay_steps = np.round(self.delay_s * PHYSICS_HZ).astype(np.int64)
 
     def extra_torque(self, q: np.ndarray, t: float) -> np.ndarray:
@@ -252,6 +272,15 @@ class Effects:
         tau = self.drift_offset + self.drift_rate * t  # a new array
         for j, amp, period, phase in self.periodic:
             tau[j] += amp * math.sin(2.0 * math.pi * q[j] / period + phase)
+        return tau
+
+    def shaft(self, q: np.ndarray, AT: np.ndarray) -> np.ndarray:
+        """Cogging torques at the motor shafts (N*m, (D,)), periodic in the rigid motor angles A^T q."""
+        tau = np.zeros(D)
+        if self.cogging:
+            th = AT @ q
+            for j, amp, n, phase in self.cogging:
+                tau[j] += amp * math.sin(n * th[j] + phase)
         return tau
 
     def friction(self, v: np.ndarray) -> np.ndarray:
@@ -423,6 +452,8 @@ def make_plant_log(effects: list[dict[str, Any]] | tuple = (), seconds: float = 
     qd_f = np.zeros(D)
     mv_f = np.zeros(D)
     tau_m_prev = np.zeros(D)
+    heat = np.zeros(D)  # cold motors
+    heat_a = np.exp(-stand.h / fx.th_tau)
     for k in range(T):
         tk = t[k]
         # encoders at t_k
@@ -444,8 +475,10 @@ def make_plant_log(effects: list[dict[str, Any]] | tuple = (), seconds: float = 
             n = s0 + sub
             src = np.maximum(n - fx.delay_steps, 0)
             u_app = u_phys[src, cols]
-            tau_app = (1.0 - ds.lam) * fx.driver(u_app)
-            q, v, tau_s = stand.step(q, v, ds.A @ tau_app, tk + sub * stand.h)
+            tau_app = (1.0 - ds.lam) * fx.driver(u_app)  # from the current: what the current sensor measures
+            heat = heat_a * heat + (1.0 - heat_a) * tau_app**2  # winding heat, exact first-order step
+            tau_shaft = tau_app * np.maximum(1.0 - fx.th_alpha * heat, 0.0) + fx.shaft(q, AT)
+            q, v, tau_s = stand.step(q, v, ds.A @ tau_shaft, tk + sub * stand.h)
             if sub == 0:
                 tau_app0, tau_s0 = tau_app, tau_s
         tau_m_meas = quantise(tau_app0 + n_m[k], adc)
@@ -628,7 +661,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{PROG}: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     hidden = "; ".join(f"{e['name']}@{e['joint']} " + ", ".join(f"{k}={v:g}" for k, v in e["params"].items())
-                       for e in truth) or "none"
+                       for e in truth)
+    if args.command_delay:
+        hidden += ("; " if hidden else "") + f"command delay {args.command_delay:g} s on every motor"
+    hidden = hidden or "none"
     side = " (+ metadata sidecar " + path.name + ".meta.json)" if path.suffix.lower() == ".csv" else ""
     print(f"wrote {path}{side}: {log.num_samples} samples at {log.rate_hz:g} Hz, {log.num_joints} joints, "
           f"noise {args.noise}, seed {args.seed}; hidden: {hidden}")

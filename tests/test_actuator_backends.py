@@ -108,8 +108,8 @@ def test_effect_warp_stage_matches_numpy_stage(params, device, rng, name):
     strength = rng.uniform(0.9, 1.1, (n, D))
     ch.set_env_params(theta=th, strength=strength)
     traj = _trajectory(rng, n)
-    rec = _record(ch, traj, ("tau_cmd", "tau_m_bound", "tau_m_bound_lo", "tau_m", "tau_j", "tau_j_meas", "enc",
-                             "q_meas"), device)
+    rec = _record(ch, traj, ("tau_cmd", "tau_m_bound", "tau_m_bound_lo", "tau_m", "tau_m_meas", "tau_j", "tau_j_meas",
+                             "enc", "q_meas"), device)
     assert np.abs(rec["tau_cmd"]).max() > 0.5 * peak.max()  # the commands reach the clip
     worst = {}
     for e in range(n):
@@ -118,7 +118,8 @@ def test_effect_warp_stage_matches_numpy_stage(params, device, rng, name):
                                 bound_lo=rec["tau_m_bound_lo"][:, e], q=rec["q_meas"][:, e], qd=traj["qd"][:, e], dt=DT,
                                 elastic="stretch", strength=strength[e], tau_prev0=np.zeros(D))
         sig, _ = run_chain(inp, [EffectInstance(eff, col, theta[e])])
-        for k, want in (("tau_m", sig.tau_m[0]), ("tau_j_meas", sig.tau_j_meas[0]), ("enc", sig.enc[0])):
+        for k, want in (("tau_m", sig.tau_m[0]), ("tau_m_meas", sig.outputs()["tau_m"][0]),
+                        ("tau_j_meas", sig.tau_j_meas[0]), ("enc", sig.enc[0])):
             # encoder errors are differences of motor angles of a few rad: float32 resolves ~1e-6 rad of them
             scale = 1e-2 if k == "enc" else float(np.abs(want).max()) + 1e-9
             worst[k] = max(worst.get(k, 0.0), float(np.abs(rec[k][:, e] - want).max()) / scale)
@@ -164,3 +165,38 @@ def test_replay_clips_with_both_ends_of_the_bound(params, device, rng):
 def test_every_builtin_effect_is_simulatable():
     missing = [n for n in effect_names() if not get_effect(n).simulatable()]
     assert not missing, f"effects without a Warp stage: {missing}"
+
+
+@pytest.mark.parametrize("name", ["cogging", "thermal_derating"])
+def test_an_effect_the_current_does_not_carry_is_not_in_the_current_sensor_output(params, device, rng, name):
+    """Cogging and thermal derating change the torque that drives the joints, not the motor current: in both
+    backends the current-sensor output tau_m is the nominal chain's, the applied torque and tau_j are not."""
+    from legged_tendon.actuator.effects import get_effect as get
+    eff = get(name)
+    assert not eff.current_sensed and get("dead_zone").current_sensed
+    use = ChainUse(control_type="T", action_scale=tuple(params.peak_torque), elastic="stretch")
+    probe = ActuatorSpec.build(params, use, effects=())
+    col = _columns(probe, eff)[-1]
+    theta = np.array({"cogging": [1.5, 0.0, 6.0], "thermal_derating": [0.008, 0.5]}[name])  # large, fast
+    spec = probe.with_effects([EffectInstance(eff, col, theta)])
+    n = 4
+    ch = WarpChain(spec, n, device, dt=DT)
+    th = np.zeros(tuple(ch.theta.shape))
+    th[:, 0, : theta.size] = theta
+    ch.set_env_params(theta=th)
+    rec = _record(ch, _trajectory(rng, n), ("tau_cmd", "tau_m_bound", "tau_m_bound_lo", "u", "tau_m", "tau_m_meas",
+                                            "tau_j", "q_meas"), device)
+    lam = np.tile(params.lam, 2)
+    # the current sensor's torque is the clipped command through the nominal gain (no effect at the motor stage
+    # that the current carries): s = 1, (1 - lambda)
+    clipped = np.clip(rec["tau_cmd"], rec["tau_m_bound_lo"], rec["tau_m_bound"])
+    assert np.allclose(rec["tau_m_meas"], clipped * (1.0 - lam), atol=1e-4)
+    diff = np.abs(rec["tau_m"] - rec["tau_m_meas"])[..., col]
+    assert diff.max() > 0.05, f"{name}: the applied torque never departs from the sensed one"
+    assert np.abs(np.delete(rec["tau_m"] - rec["tau_m_meas"], col, axis=-1)).max() < 1e-6  # only its motor
+    inp = ChainInputs.build(spec, tau_cmd=rec["tau_cmd"][:, 0], bound=rec["tau_m_bound"][:, 0],
+                            bound_lo=rec["tau_m_bound_lo"][:, 0], q=rec["q_meas"][:, 0], qd=np.zeros_like(rec["q_meas"][:, 0]),
+                            dt=DT, elastic="stretch", tau_prev0=np.zeros(D))
+    sig, _ = run_chain(inp, [EffectInstance(eff, col, theta)])
+    assert np.allclose(sig.outputs()["tau_m"][0], clipped[:, 0] * (1.0 - lam), atol=1e-4)
+    assert np.abs(sig.tau_m[0, :, col] - sig.outputs()["tau_m"][0, :, col]).max() > 0.05

@@ -284,8 +284,8 @@ def test_nonfinite_applied_motor_torque_is_zeroed():
     q = np.zeros((2, D))
     a = np.full((2, D), 0.5)
     got = run(chain, q, q, a)
-    assert got["tau_m"][0, 3] == 0.0 and got["tau_prev"][0, 3] == 0.0
-    for name in ("tau_m", "tau_j", "joint_f", "tau_prev"):
+    assert got["tau_m"][0, 3] == 0.0 and got["tau_prev"][0, 3] == 0.0 and got["tau_m_meas"][0, 3] == 0.0
+    for name in ("tau_m", "tau_m_meas", "tau_j", "joint_f", "tau_prev"):
         assert np.isfinite(got[name]).all(), name
     np.testing.assert_array_equal(got["tau_m"][0, [0, 1, 2, 4]], got["tau_m"][1, [0, 1, 2, 4]])
     assert np.abs(got["tau_m"][1, 3]) > 1.0  # env 1 applies its knee torque

@@ -269,6 +269,49 @@ def test_drift_grows_linearly_with_time(ds):
     assert true_motion_rms(log)[j] < 0.03
 
 
+def _current_is_the_command(log, ds, j):
+    """The current sensor's torque is the clipped command through the driver's gain (within the ADC step)."""
+    m = quiet(log)
+    adc = 2 * 1.5 * ds.peak[j] / 2**13
+    u = np.clip(log["tau_cmd"], -log["tau_m_bound"], log["tau_m_bound"])[m, j]
+    np.testing.assert_allclose(log["tau_m"][m, j], (1 - ds.lam[j]) * u, atol=adc)
+
+
+def test_cogging_is_at_the_shaft_not_in_the_current(ds):
+    amp, n, phase = 0.8, 6, 0.3
+    log, ref, truth = _pair({"name": "cogging", "joint": "left_knee_pitch", "amplitude": amp, "n": n, "phase": phase})
+    assert truth[0]["library_name"] == "cogging"
+    m = quiet(log)
+    theta = (log["q"] @ ds.A)[m, KNEE]  # the knee motor's angle (A^T q)
+    X = np.stack([np.sin(n * theta), np.cos(n * theta), np.ones_like(theta)], axis=1)
+    r = transmission_residual(log, ds)[m]
+    for row in (KNEE, KNEE + 1):  # the knee motor drives the knee and the ankle rows: A[:, knee] times the ripple
+        c, *_ = np.linalg.lstsq(X, r[:, row], rcond=None)
+        assert math.hypot(c[0], c[1]) == pytest.approx(abs(ds.A[row, KNEE]) * amp, rel=0.03)
+    assert np.abs(r[:, [j for j in range(D) if ds.A[j, KNEE] == 0]]).max() < 0.1
+    _current_is_the_command(log, ds, KNEE)
+    assert np.abs(transmission_residual(ref, ds)[m]).max() < 0.1
+
+
+def test_thermal_loss_grows_with_the_heat_and_leaves_the_current(ds):
+    alpha, tau = 0.002, 2.0
+    j = JOINT_NAMES.index("right_hip_pitch")
+    log, ref, truth = _pair({"name": "thermal", "joint": "right_hip_pitch", "alpha": alpha, "tau": tau})
+    assert truth[0]["library_name"] == "thermal_derating"
+    tm = log["tau_m"][:, j]
+    a = math.exp(-1.0 / (log.rate_hz * tau))
+    heat = np.zeros_like(tm)  # the winding heat from the logged (current) torque, exact first-order steps
+    for k in range(1, tm.size):
+        heat[k] = a * heat[k - 1] + (1 - a) * tm[k - 1] ** 2
+    m = quiet(log) & (log.time > 2.0)
+    r = transmission_residual(log, ds)[m, j]
+    x = -ds.A[j, j] * heat[m] * tm[m]  # tau_j loses A alpha H tau_app
+    assert float(x @ r / (x @ x)) == pytest.approx(alpha, rel=0.1)
+    assert np.abs(r).max() > 0.5  # the loss is large (the test is not vacuous)
+    _current_is_the_command(log, ds, j)
+    assert np.abs(transmission_residual(ref, ds)[m, j]).max() < 0.1
+
+
 def test_encoder_scale_changes_the_joint_reading_only(ds):
     s = 0.03
     log, ref, _ = _pair({"name": "encoder_scale", "joint": "left_hip_pitch", "s": s})
@@ -309,6 +352,10 @@ def test_bad_effect_specs_are_rejected():
         make_plant_log([{"name": "coulomb_viscous", "joint": 3, "Fc": 1.0}], seconds=1.0)
     with pytest.raises(ValueError, match="noise"):
         make_plant_log([], seconds=1.0, noise="pink")
+    with pytest.raises(ValueError, match="cogging: n must be a whole number"):
+        make_plant_log([{"name": "cogging", "joint": 3, "n": 2.5}], seconds=1.0)
+    with pytest.raises(ValueError, match="thermal: need alpha >= 0 and tau > 0 s"):
+        make_plant_log([{"name": "thermal", "joint": 3, "tau": 0.0}], seconds=1.0)
 
 
 def test_several_effects_at_once(ds):

@@ -114,3 +114,18 @@ def test_one_dead_torque_column_is_left_out_of_the_fit_and_of_the_all_row(log, p
     assert row == pytest.approx(fit_percent(pred.measured["tau_j"][h][:, live], pred.predicted["tau_j"][h][:, live]))
     assert row > 90.0  # the nominal model on its own generator's log: the dead column would pull it far down
     assert fit_percent(pred.measured["tau_j"][h], pred.predicted["tau_j"][h]) < row - 5.0
+
+
+def test_a_coupled_motors_cogging_is_no_unit_slip(params):
+    """Cogging at the knee motor moves the ankle's tau_j (A mixes knee and ankle motors into it) by about its own
+    size: tau_j / (A tau_m) is then about 1/2, the ankle's gear ratio, but the scaled prediction explains little
+    of tau_j, so no "motor-side torque" warning; a real motor-side tau_j (divided by the ratio) still gets it."""
+    from independent_plant import make_plant_log
+    plant, _ = make_plant_log([{"name": "cogging", "joint": KNEE, "amplitude": 0.8, "n": 6}], seconds=4.0, seed=0)
+    assert not _warn(prepare(plant, params, ReplayConfig()), "motor-side torque")
+    nominal, _ = make_plant_log([], seconds=4.0, seed=0)
+    ankle = nominal.joint_names.index("left_ankle_pitch")
+    tj = nominal["tau_j"].copy()
+    tj[:, ankle] /= params.k[ankle]
+    (w,) = _warn(prepare(nominal.with_channels({"tau_j": tj}), params, ReplayConfig()), "motor-side torque")
+    assert w.startswith(f"{nominal.meta['source']}: tau_j of left_ankle_pitch is 0.4") and "gear ratio 2" in w

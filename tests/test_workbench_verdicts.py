@@ -90,3 +90,29 @@ def test_a_latency_of_every_motor_is_fitted_on_every_motor(params):
     for name in log.joint_names:
         est = res.fit.estimate(f"delay@{name}", "d")
         assert est.ci[0] <= 0.004 <= est.ci[1], est
+
+
+def test_cogging_at_the_shaft_is_found_with_the_current_sensor_blind_to_it(params):
+    """The stand's cogging is a torque of the magnets at the knee motor's shaft: the joint torques carry it, the
+    current sensor (tau_m) does not. The library's cogging (a motor effect the current does not carry) is found
+    with n = 6 and both amplitudes inside their intervals, and nothing else is added."""
+    res = _loop(params, [{"name": "cogging", "joint": "left_knee_pitch", "amplitude": 0.8, "n": 6, "phase": 0.0}])
+    accepted = [s.label for s in res.ladder[1:] if s.accepted]
+    assert accepted == ["+ cogging@left_knee_pitch"], accepted
+    assert res.verdict.status == "done", res.verdict.text
+    assert res.fit.estimate("cogging@left_knee_pitch", "n").value == 6
+    assert res.fit.estimate("cogging@left_knee_pitch", "a_s").contains(0.8)
+    assert res.fit.estimate("cogging@left_knee_pitch", "a_c").contains(0.0)
+
+
+def test_thermal_loss_is_found_as_thermal_derating(params):
+    """The stand's winding heats (time constant 5 s) and its torque per ampere falls; the driver keeps the current.
+    The library's thermal derating is found, its parameters within 5 % and 10 % (measured: 2.07e-3 and 5.34 s;
+    the intervals, 3 % wide, hold the noise, not the differences between the stand's heat model and the
+    library's, so they are not asked to cover the truth here)."""
+    res = _loop(params, [{"name": "thermal", "joint": "right_hip_pitch", "alpha": 0.002, "tau": 5.0}], seed=1)
+    accepted = [s.label for s in res.ladder[1:] if s.accepted]
+    assert accepted == ["+ thermal_derating@right_hip_pitch"], accepted
+    assert res.verdict.status == "done", res.verdict.text
+    assert res.fit.estimate("thermal_derating@right_hip_pitch", "alpha").value == pytest.approx(0.002, rel=0.05)
+    assert res.fit.estimate("thermal_derating@right_hip_pitch", "T_th").value == pytest.approx(5.0, rel=0.1)

@@ -12,7 +12,11 @@ recomputes the clip bound a controller applied from logged states with the same 
       -> clip(u, [lo, hi])               the controller's bound interval [tau_m_bound_lo, tau_m_bound]
                                          (computed from the logged states, or logged)
       -> [motor effects]                 driver dead band, current / torque-speed saturation ...
-      -> tau_m = s (1 - lambda) u        applied motor torque (s: motor strength) -> output "tau_m"
+      -> s (1 - lambda) u                motor torque from the current (s: motor strength): what the
+                                         current sensor sees                        -> output "tau_m"
+      -> [motor effects, not sensed]     on that torque: cogging, thermal derating (Effect.current_sensed
+                                         = False; their stage function sees the torque in place of u)
+      -> tau_m                           applied motor torque
       -> tau_j = A tau_m                 torque map A = diag(k) J_m2j
       -> [transmission effects]          coupling error, efficiency, capstan friction
       -> [joint effects]                 joint friction
@@ -189,7 +193,9 @@ class Signals:
 
     Attributes:
         u: motor command (command and motor stages), N*m.
-        tau_m: applied motor torque, N*m (output "tau_m").
+        u_cmd: the command kept while the motor effects the current does not carry act on the torque (in u).
+        tau_m: applied motor torque, N*m (drives the joints; the tendons' and the next step's memory).
+        tau_m_meas: the motor torque the current sensor sees, N*m (output "tau_m"; None: tau_m).
         tau_j: joint torque at the joint, N*m.
         tau_j_meas: joint-torque sensor reading, N*m (output "tau_j").
         enc: motor-encoder error theta_m - A^T q, rad motor side (output "enc_err").
@@ -198,6 +204,8 @@ class Signals:
     u: np.ndarray | None = None
     tau_m: np.ndarray | None = None
     tau_j: np.ndarray | None = None
+    u_cmd: np.ndarray | None = None
+    tau_m_meas: np.ndarray | None = None
     tau_j_meas: np.ndarray | None = None
     enc: np.ndarray | None = None
     prev0: np.ndarray | None = None
@@ -229,13 +237,14 @@ class Signals:
         return self.tau_m if self.enc_same else self.tau_m_prev
 
     def outputs(self) -> dict[str, np.ndarray]:
-        return {"tau_m": self.tau_m, "tau_j": self.tau_j_meas, "enc_err": self.enc}
+        tau_m = self.tau_m if self.tau_m_meas is None else self.tau_m_meas
+        return {"tau_m": tau_m, "tau_j": self.tau_j_meas, "enc_err": self.enc}
 
     def copy_broadcast(self, C: int) -> Signals:
         """A copy with every present array repeated to C candidates."""
         rep = lambda a: None if a is None else np.repeat(a, C, axis=0) if a.shape[0] == 1 else a.copy()
-        return Signals(rep(self.u), rep(self.tau_m), rep(self.tau_j), rep(self.tau_j_meas), rep(self.enc), self.prev0,
-                       self.enc_same, self.enc_meas)
+        return Signals(rep(self.u), rep(self.tau_m), rep(self.tau_j), rep(self.u_cmd), rep(self.tau_m_meas),
+                       rep(self.tau_j_meas), rep(self.enc), self.prev0, self.enc_same, self.enc_meas)
 
 
 def leg_map(A: np.ndarray, x: np.ndarray, M: int) -> np.ndarray:
@@ -244,17 +253,22 @@ def leg_map(A: np.ndarray, x: np.ndarray, M: int) -> np.ndarray:
     return np.einsum("ij,ctlj->ctli", A, x.reshape(C, T, D // M, M)).reshape(C, T, D)
 
 
-# The chain as an ordered list of steps: effect stages and the nominal operations between them.
-_STEPS = ("command", "_clip", "motor", "_torque", "transmission", "joint", "_sensor", "sensor", "_encoder",
-          "encoder")
+# The chain as an ordered list of steps: effect stages and the nominal operations between them. SHAFT: the motor
+# effects the current does not carry (Effect.current_sensed = False), on the torque from the current.
+SHAFT = "shaft"
+_STEPS = ("command", "_clip", "motor", "_gain", SHAFT, "_torque", "transmission", "joint", "_sensor", "sensor",
+          "_encoder", "encoder")
 
 
 def _nominal(step: str, sig: Signals, inp: ChainInputs) -> None:
     if step == "_clip":
         np.clip(sig.u, inp.clip_lo, inp.bound, out=sig.u)
-    elif step == "_torque":
+    elif step == "_gain":  # the torque from the current; the shaft effects then act on it in place of u
         gain = 1.0 - inp.lam if inp.strength is None else inp.strength * (1.0 - inp.lam)
-        sig.tau_m = sig.u * gain
+        sig.tau_m_meas = sig.u * gain
+        sig.u_cmd, sig.u = sig.u, sig.tau_m_meas.copy()
+    elif step == "_torque":
+        sig.tau_m, sig.u, sig.u_cmd = sig.u, sig.u_cmd, None
         sig.tau_j = leg_map(inp.A, sig.tau_m, inp.M)
         sig._prev = None
         sig.prev0 = inp.tau_prev0
@@ -292,12 +306,12 @@ def run_chain(inp: ChainInputs, instances: Sequence[EffectInstance], thetas: Seq
     th = [np.asarray(t, dtype=np.float64).reshape(-1, len(inst.effect.params)) for t, inst in zip(thetas, instances)]
     if C is None:
         C = max([t.shape[0] for t in th] + [1])
-    by_stage: dict[str, list[tuple[EffectInstance, np.ndarray]]] = {s: [] for s in STAGES}
+    by_stage: dict[str, list[tuple[EffectInstance, np.ndarray]]] = {s: [] for s in (*STAGES, SHAFT)}
     for inst, t in zip(instances, th):
         if t.shape[0] not in (1, C):
             raise ValueError(f"thetas for {inst.name}: expected 1 or {C} rows, got {t.shape[0]}")
         for s in inst.effect.stages:
-            by_stage[s].append((inst, t))
+            by_stage[SHAFT if s == "motor" and not inst.effect.current_sensed else s].append((inst, t))
     if resume is None:
         start = 0
         sig = Signals(u=np.repeat(inp.tau_cmd[None], C, axis=0))
@@ -313,7 +327,7 @@ def run_chain(inp: ChainInputs, instances: Sequence[EffectInstance], thetas: Seq
         if record:
             snapshots[step] = sig.copy_broadcast(sig.C)
         for inst, t in by_stage[step]:
-            inst.effect.apply(step, sig, t, inst.joint, inp)
+            inst.effect.apply("motor" if step == SHAFT else step, sig, t, inst.joint, inp)
     return sig, snapshots
 
 
@@ -392,7 +406,7 @@ def chain_step(spec: ActuatorSpec, q: np.ndarray, qd: np.ndarray, actions: np.nd
             "enc": m_pos - rigid, "e1": err["e1"], "e2": err["e2"], "dtau_e": err["dtau_e"], "dtau": err["dtau"],
             "tau_cmd": tau_cmd, "u": u, "tau_j_safe": safe, "tau_j_safe_lo": safe_lo, "b_j_clip": clip,
             "b_j_clip_lo": clip_lo, "tau_m_bound": m_hi, "tau_m_bound_lo": m_lo,
-            "tau_m": tau_m, "tau_j": tau_j, "tau_j_meas": tau_j, "tau_m_enc": np.array(tau_prev, dtype=np.float64),
+            "tau_m": tau_m, "tau_m_meas": tau_m, "tau_j": tau_j, "tau_j_meas": tau_j, "tau_m_enc": np.array(tau_prev, dtype=np.float64),
             "penalty": pen}
 
 

@@ -8,7 +8,9 @@
             -> dynamic joint bound [tau_j,safe_lo, tau_j,safe] (metrics) and clip bound (task's mode) ->
                motor-space interval [tau_m,bound_lo, tau_m,bound]
             -> soft-limit penalty (on the unclipped command) -> clip -> [motor effects]
-            -> applied motor torque tau_m = s (1 - lambda) u -> tau_j = A tau_m -> [transmission, joint
+            -> tau_m_meas = s (1 - lambda) u (what the current sensor sees) -> [motor effects the current
+               does not carry, on that torque: cogging, thermal derating]
+            -> applied motor torque tau_m -> tau_j = A tau_m -> [transmission, joint
                effects] -> joint_f; joint-torque sensor tau_j_meas = tau_j + [sensor effects]
 
 The kernel is generated for the spec's effect list (``wp.static`` unrolls each stage's effect calls),
@@ -39,7 +41,10 @@ from legged_tendon.kernels.transmission import Transmission
 # the symmetric bound modes)
 BUFFERS = ("q_meas", "qd_meas", "q_target", "tau_pd", "m_pos", "m_vel", "m_target", "enc", "e1", "e2", "dtau_e", "dtau", "tau_cmd",
            "u", "tau_j_safe", "tau_j_safe_lo", "b_j_clip", "b_j_clip_lo", "tau_m_bound", "tau_m_bound_lo", "tau_m",
-           "tau_j", "tau_j_meas", "tau_m_enc")
+           "tau_m_meas", "tau_j", "tau_j_meas", "tau_m_enc")
+# "tau_m": the applied motor torque (drives the joints); "tau_m_meas": what the motor's current sensor sees (the
+# applied torque without the motor effects the current does not carry: Effect.current_sensed)
+SHAFT = "shaft"  # the layout's key for the motor effects the current does not carry (after the others)
 
 
 @wp.func
@@ -94,13 +99,14 @@ def _reset_kernel(mask: wp.array(dtype=int), tau_prev: wp.array2d(dtype=float), 
 
 def _layout(spec: ActuatorSpec) -> dict[str, tuple[tuple[Any, int, int], ...]]:
     """stage -> ((Warp function, column, slot), ...) in the spec's effect order."""
-    out: dict[str, list] = {s: [] for s in STAGES}
+    out: dict[str, list] = {s: [] for s in (*STAGES, SHAFT)}
     for slot, inst in enumerate(spec.effects):
         if not inst.effect.simulatable():
             raise ValueError(f"effect {inst.name!r} has no Warp stage: the workbench can fit it, the simulator cannot "
                              "run it (give the effect class a 'warp' table, see docs/workbench.md)")
         for stage in inst.effect.stages:
-            out[stage].append((inst.effect.warp[stage], int(inst.joint), slot))
+            key = SHAFT if stage == "motor" and not inst.effect.current_sensed else stage
+            out[key].append((inst.effect.warp[stage], int(inst.joint), slot))
     return {s: tuple(v) for s, v in out.items()}
 
 
@@ -109,14 +115,16 @@ _KERNELS: dict[tuple, Any] = {}
 
 def chain_kernel(layout: dict[str, tuple[tuple[Any, int, int], ...]]):
     """The fused chain kernel for an effect layout (cached)."""
-    key = tuple((s, tuple((f.key, c, k) for f, c, k in layout[s])) for s in STAGES)
+    keys = (*STAGES, SHAFT)
+    key = tuple((s, tuple((f.key, c, k) for f, c, k in layout.get(s, ()))) for s in keys)
     if key in _KERNELS:
         return _KERNELS[key]
-    fns = {s: tuple(f for f, _, _ in layout[s]) for s in STAGES}
-    cols = {s: tuple(c for _, c, _ in layout[s]) for s in STAGES}
-    slots = {s: tuple(k for _, _, k in layout[s]) for s in STAGES}
+    fns = {s: tuple(f for f, _, _ in layout.get(s, ())) for s in keys}
+    cols = {s: tuple(c for _, c, _ in layout.get(s, ())) for s in keys}
+    slots = {s: tuple(k for _, _, k in layout.get(s, ())) for s in keys}
     n_cmd, f_cmd, c_cmd, s_cmd = len(fns["command"]), fns["command"], cols["command"], slots["command"]
     n_mot, f_mot, c_mot, s_mot = len(fns["motor"]), fns["motor"], cols["motor"], slots["motor"]
+    n_sh, f_sh, c_sh, s_sh = len(fns[SHAFT]), fns[SHAFT], cols[SHAFT], slots[SHAFT]
     n_tr, f_tr, c_tr, s_tr = len(fns["transmission"]), fns["transmission"], cols["transmission"], slots["transmission"]
     n_jt, f_jt, c_jt, s_jt = len(fns["joint"]), fns["joint"], cols["joint"], slots["joint"]
     n_se, f_se, c_se, s_se = len(fns["sensor"]), fns["sensor"], cols["sensor"], slots["sensor"]
@@ -224,7 +232,8 @@ def chain_kernel(layout: dict[str, tuple[tuple[Any, int, int], ...]]):
         for e in range(wp.static(n_mot)):
             if wp.static(c_mot[e]) // M == leg:
                 wp.static(f_mot[e])(ctx, env, leg, wp.static(c_mot[e]), wp.static(s_mot[e]))
-        # 6. applied motor torque (a non-finite value never reaches the joints)
+        # 6. the torque the current sensor sees, the motor effects the current does not carry (cogging, thermal
+        #    derating), the applied motor torque (a non-finite value never reaches the joints)
         for j in range(M):
             c = base + j
             att = 1.0
@@ -233,6 +242,18 @@ def chain_kernel(layout: dict[str, tuple[tuple[Any, int, int], ...]]):
             tm = ctx.u[env, c] * strength[env, c] * att
             if not wp.isfinite(tm):
                 tm = 0.0
+            ctx.tau_m_meas[env, c] = tm
+            ctx.tau_m[env, c] = ctx.u[env, c]  # the command, kept here while the shaft effects act on the torque
+            ctx.u[env, c] = tm
+        for e in range(wp.static(n_sh)):
+            if wp.static(c_sh[e]) // M == leg:
+                wp.static(f_sh[e])(ctx, env, leg, wp.static(c_sh[e]), wp.static(s_sh[e]))
+        for j in range(M):
+            c = base + j
+            tm = ctx.u[env, c]
+            if not wp.isfinite(tm):
+                tm = 0.0
+            ctx.u[env, c] = ctx.tau_m[env, c]
             ctx.tau_m[env, c] = tm
         # 7. joint torques, transmission and joint effects, into the simulator
         for i in range(M):
@@ -371,6 +392,7 @@ class WarpChain:
             c = ChainCtx()
             c.q, c.q_meas, c.qd, c.w_m, c.u = q, b["q_meas"], qd, b["m_vel"], b["u"]
             c.tau_m, c.tau_prev, c.tau_j, c.tau_j_meas, c.enc = b["tau_m"], self.tau_prev, b["tau_j"], b["tau_j_meas"], b["enc"]
+            c.tau_m_meas = b["tau_m_meas"]
             c.theta, c.state, c.A = self.theta, self.state, tr.A
             c.k, c.r_m, c.peak_m, c.coupled = self.k, self.r_m, self.peak_m, self.coupled
             c.K0, c.dt, c.M = float(spec.K), float(self.dt), int(self.M)

@@ -26,7 +26,7 @@ _CHANNELS: dict[str, Callable] = {
     "m_target": lambda e: e.act["m_target"],
     "q_target": lambda e: e.act["q_target"],
     "tau_cmd": lambda e: e.act["tau_cmd"],
-    "tau_m": lambda e: e.act["tau_m"],
+    "tau_m": lambda e: e.act["tau_m_meas"],  # the current sensor's view (the applied torque less cogging ...)
     "tau_j": lambda e: e.act["tau_j_meas"],         # the joint-torque sensor's reading (the log is a measurement)
     "x_tau_j_applied": lambda e: e.act["tau_j"],    # the joint torque the physics received
     "x_tau_m_enc": lambda e: e.act["tau_m_enc"],    # the applied motor torque the logged encoder reading reflects

@@ -172,7 +172,8 @@ def generate(params: ActuatorParams, robot: RobotParams, hidden: Sequence[Hidden
     bound = inputs.bound
     for _ in range(MAX_FIXED_POINT_ITERATIONS):
         s, _ = run_chain(inputs.with_signals(bound=bound), instances)
-        meas = measure(config.sensors, dt, q, rigid + s.enc[0], s.tau_m[0], s.tau_j_meas[0], peak, noise, qd[0], w0)
+        meas = measure(config.sensors, dt, q, rigid + s.enc[0], s.outputs()["tau_m"][0], s.tau_j_meas[0], peak, noise,
+                       qd[0], w0)
         prev = np.vstack([meas["tau_m"][:1], meas["tau_m"][:-1]])
         b = controller_bound(spec, meas["q"], meas["qd"], meas["m_pos"], prev, config.clip_mode)
         change = float(np.max(np.abs(b["tau_m_bound"] - bound)))

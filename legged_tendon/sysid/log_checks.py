@@ -88,10 +88,13 @@ def unit_warnings(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray], 
     if "tau_j" in log:  # the joint torque follows A tau_m (or the clipped command A tau_cmd without tau_m)
         ratios = _tau_j_ratios(log, params, raw)
         k = np.tile(params.k, L)
+        fits = _tau_j_fit(log, params, raw)
         for j, ratio in ratios if "tau_m" in log else ():
             for fac, what in ((1.0 / k[j], "tau_j looks like a motor-side torque"),
                               (k[j], "tau_m looks like a joint-side torque")):
-                if k[j] != 1.0 and abs(ratio - fac) < 0.15 * fac:
+                # a unit slip scales the whole signal: the scaled prediction must explain tau_j (a large model
+                # error on a joint with a small torque, e.g. a coupled motor's cogging, also moves the factor)
+                if k[j] != 1.0 and abs(ratio - fac) < 0.15 * fac and fits.get(j, 0.0) >= UNIT_FIT_R2:
                     out.append(f"{src}: tau_j of {log.joint_names[j]} is {ratio:.3g} x (A tau_m) (1 expected, gear "
                                f"ratio {k[j]:g}): {what}?")
         flipped = [(j, v) for j, v in ratios if v < -0.5]
@@ -122,9 +125,8 @@ def _tau_m_slopes(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray]) 
     return out
 
 
-def _tau_j_ratios(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray]) -> list[tuple[int, float]]:
-    """(column, least-squares factor of tau_j on A tau_m, or on A times the clipped command without tau_m) for the
-    joints whose two signals both vary and whose leg has no dead motor column (no ratio to judge there); a motor
+def _tau_j_pred(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray]) -> tuple[np.ndarray, set[int]]:
+    """(A tau_m, or A times the clipped command without tau_m, (T, D); the legs with a dead motor column). A motor
     whose tau_m runs against its command enters with its clipped command instead (a flipped motor sensor is not
     the joint sensor's slip)."""
     L = log.num_joints // params.joints_per_leg
@@ -138,13 +140,33 @@ def _tau_j_ratios(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray]) 
             if v < -0.5:
                 tm[:, j] = cmd[:, j]
     pred = np.einsum("ij,tlj->tli", params.torque_map(), tm.reshape(-1, L, M)).reshape(tm.shape)
+    return pred, {j // M for j in range(log.num_joints) if np.ptp(tm[:, j]) == 0.0}
+
+
+def _tau_j_ratios(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray]) -> list[tuple[int, float]]:
+    """(column, least-squares factor of tau_j on its prediction, _tau_j_pred) for the joints whose two signals both
+    vary and whose leg has no dead motor column (no ratio to judge there)."""
+    pred, dead_legs = _tau_j_pred(log, params, raw)
     tj = log["tau_j"]
-    dead_legs = {j // M for j in range(log.num_joints) if np.ptp(tm[:, j]) == 0.0}
     out = []
     for j in range(log.num_joints):
         x, y = pred[:, j], tj[:, j]
-        if j // M not in dead_legs and np.std(x) > 1e-3 and np.std(y) > 1e-3:
+        if j // params.joints_per_leg not in dead_legs and np.std(x) > 1e-3 and np.std(y) > 1e-3:
             out.append((j, float(x @ y / (x @ x))))
+    return out
+
+
+UNIT_FIT_R2 = 0.8  # share of tau_j's variance the scaled prediction must explain before a factor is called a unit
+
+
+def _tau_j_fit(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray]) -> dict[int, float]:
+    """Column -> R^2 of tau_j on its least-squares multiple of the prediction (the columns of _tau_j_ratios)."""
+    pred, _ = _tau_j_pred(log, params, raw)
+    out = {}
+    for j, ratio in _tau_j_ratios(log, params, raw):
+        y = log["tau_j"][:, j]
+        den = float(np.sum((y - y.mean()) ** 2))
+        out[j] = 1.0 - float(np.sum((y - ratio * pred[:, j]) ** 2)) / den if den > 0 else 0.0
     return out
 
 

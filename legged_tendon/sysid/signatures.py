@@ -302,15 +302,15 @@ def harmonic_amplitudes(angle: np.ndarray, r: np.ndarray, max_n: int = 24) -> np
 
 @register_signature("cogging")
 def _cogging(view: ResidualView, joint: int) -> Evidence | None:
-    if not view.has("tau_m"):
+    if not view.has("tau_j"):  # the ripple is no current: the joint torque shows it, the current sensor does not
         return None
     inp = view.inputs
     leg, i = inp.leg_of(joint)
     th = (inp.q[:, leg * inp.M:(leg + 1) * inp.M] @ inp.A[:, i])[view.mask]
-    r = view.r("tau_m", joint)
+    r = view.r("tau_j", joint)
     amp = harmonic_amplitudes(th, r)
     n = int(np.argmax(amp)) + 1
-    text = (f"tau_m[{inp.joint_names[joint]}] residual is periodic in the motor angle: {n} per revolution, amplitude "
+    text = (f"tau_j[{inp.joint_names[joint]}] residual is periodic in the motor angle: {n} per revolution, amplitude "
             f"{amp[n - 1]:.3g} N*m (next largest harmonic {np.sort(amp)[-2]:.3g} N*m)")
     return Evidence("harmonic amplitude (N*m)", float(amp[n - 1]), text,
                     {"kind": "bars", "labels": [str(k) for k in range(1, amp.size + 1)], "y": amp,
@@ -319,12 +319,12 @@ def _cogging(view: ResidualView, joint: int) -> Evidence | None:
 
 @register_signature("thermal_derating")
 def _thermal_derating(view: ResidualView, joint: int) -> Evidence | None:
-    if not view.has("tau_m"):
+    if not view.has("tau_j"):  # the driver keeps the current: the joint torque shows the loss, tau_m does not
         return None
     inp = view.inputs
     u = view.signals.u[0, :, joint]
     heat = np.cumsum(u**2) * inp.dt
-    r = view.r("tau_m", joint)
+    r = view.r("tau_j", joint)
     x = view.x(view.signals.u, joint)
     h = heat[view.mask]
     rel = -r * np.sign(x)

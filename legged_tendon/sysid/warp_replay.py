@@ -129,7 +129,7 @@ class WindowedReplay:
         wp.copy(ch.tau_prev, self._tau0)
         for t in range(self.steps):
             ch.step(self._q[t], self._qd[t], self._act[t], self._jf, m_meas=self._mm[t])
-            wp.copy(self._rec[t], ch.buffers["tau_m"])
+            wp.copy(self._rec[t], ch.buffers["tau_m_meas"])  # what the current sensor sees (output "tau_m")
 
     def run(self) -> None:
         """Run the replay on the device (no host transfer); with ``graph`` the first call captures it."""

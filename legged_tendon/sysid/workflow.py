@@ -27,6 +27,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from scipy.stats import norm
 
 from legged_tendon.actuator.effects import EffectError, EffectInstance, get_effect
 from legged_tendon.sysid.compare import CompareResult, compare_prediction
@@ -271,19 +272,37 @@ def at_null(fit: FitResult, inst: EffectInstance, names: Sequence[str]) -> bool:
     return True
 
 
+def _beyond_null(fit: FitResult, inst: EffectInstance, names: Sequence[str], members: int) -> bool:
+    """Some (non-nuisance) parameter of ``inst`` is away from its null value: its 95 % interval excludes the null,
+    and so does a Bonferroni interval over the group's ``members`` (z = Phi^-1(1 - 0.025 / members))."""
+    label = inst.label(names)
+    z = float(norm.ppf(1.0 - 0.025 / max(members, 1)))
+    for p in inst.effect.params:
+        if p.nuisance or p.discrete:
+            continue
+        e = fit.estimate(label, p.name)
+        if not e.contains(p.null) and abs(e.value - p.null) > z * e.stderr:
+            return True
+    return False
+
+
 def margin(step: LadderStep, current: LadderStep) -> float:
     """Held-out RSS reduction beyond the acceptance threshold (``ACCEPT_PER_PARAM`` per added parameter)."""
     return current.rss_held - step.rss_held - ACCEPT_PER_PARAM * (step.k - current.k)
 
 
-def _try_group(nominal: Model, model: Model, group: list, names: Sequence[str], grouped: bool
-               ) -> tuple[Model, FitResult] | None:
-    """Refit ``model``'s effects plus the candidates of ``group``; grouped: drop members fitted at their null."""
+def _try_group(nominal: Model, model: Model, group: list, names: Sequence[str], grouped: bool,
+               every: bool = False) -> tuple[Model, FitResult] | None:
+    """Refit ``model``'s effects plus the candidates of ``group``; grouped: drop members fitted at their null;
+    every (the effect on every motor): drop the members not away from their null (_beyond_null)."""
     n0 = len(model.instances)
+    grouped = grouped or every
     with np.errstate(over="ignore", invalid="ignore"):  # interval checks of tried, unidentified groups
         fit = refit(nominal, list(model.instances) + [c.instance() for c in group], eiv=0 if grouped else 2)
         if grouped:
-            keep = [i for i in fit.instances[n0:] if not at_null(fit, i, names)]
+            drop = (lambda i: at_null(fit, i, names) or not _beyond_null(fit, i, names, len(group))) if every else (
+                lambda i: at_null(fit, i, names))
+            keep = [i for i in fit.instances[n0:] if not drop(i)]
             if not keep:
                 return None
             if len(keep) < len(group):
@@ -292,19 +311,22 @@ def _try_group(nominal: Model, model: Model, group: list, names: Sequence[str], 
 
 
 EVERY = "@every motor"
+SHARED_STAGES = {"command"}  # effects of the command path (a delay or lag of the bus and the drivers' torque loop)
 
 
 def every_motor(model: Model, sig: Sequence) -> tuple[str, list] | None:
     """The top significant motor effect on every motor that does not carry it yet, all from the top candidate's
     parameters (a bus latency or one driver model is common to every motor): (label, candidates), or None when
-    the top effect is not a motor effect or is significant at fewer than 2 joints.
+    the top effect is not an effect of the command path (SHARED_STAGES: a motor's cogging or an encoder's offset
+    is its own) or is significant at fewer than 2 joints. Members not away from their null (a Bonferroni interval
+    over the group) are dropped after the fit (_try_group).
 
     On motors coupled by the tendons the effect on one motor alone can make the joint torques worse (their
     commands move together, and A mixes them), so it is never significant there although every motor has it;
     fitted on all of them at once it is."""
     top = sig[0]
     eff = top.effect
-    if eff.index != "motor" or sum(c.name == top.name for c in sig) < 2:
+    if eff.index != "motor" or not set(eff.stages) <= SHARED_STAGES or sum(c.name == top.name for c in sig) < 2:
         return None
     have = {i.joint for i in model.instances if i.effect.name == top.name}
     cols = usable_columns(model.data)
@@ -456,7 +478,7 @@ def run_loop(model: Model, *, strategy: str = "single", max_rounds: int | None =
         passing: list[tuple[Model, LadderStep, list]] = []
         for label, group in cands:
             say(f"refitting with {label[2:]} (+{sum(len(c.effect.params) for c in group)} parameters)")
-            tried = _try_group(nominal, model, group, names, grouped or label.endswith(EVERY))
+            tried = _try_group(nominal, model, group, names, grouped, every=label.endswith(EVERY))
             if tried is None:
                 continue
             new, fit = tried

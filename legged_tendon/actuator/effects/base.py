@@ -135,6 +135,12 @@ class Effect:
             chain step ``dt``: override ``state_size``).
         excitation: what a recording needs to show the effect (the workbench quotes it when two
             explanations fit a log equally).
+        current_sensed: for a "motor" stage effect, whether the motor's current carries it (True: a driver
+            dead band, a current limit). False for a torque at the shaft that is no current (cogging) or a
+            change of the torque per ampere (thermal derating): the chain applies such effects to the torque
+            from the current, s (1 - lambda) u, which its stage functions see in place of u (``sig.u``,
+            ``c.u``), after the output tau_m (current sensing) is taken; the torque that drives the joints,
+            the tendons and the motor's memory includes them.
     """
 
     name: ClassVar[str] = ""
@@ -149,6 +155,7 @@ class Effect:
     warp: ClassVar[dict[str, Any]] = {}
     state_floats: ClassVar[int] = 0
     excitation: ClassVar[str] = "motion that exercises the effect's stage over its whole range"
+    current_sensed: ClassVar[bool] = True
 
     # ------------------------------------------------------------------ definition checks
     @classmethod
@@ -173,6 +180,8 @@ class Effect:
             raise EffectError(f"{where}: screen 'profile' needs profile_param among {names}")
         if not cls.channels or any(c not in ("tau_m", "tau_j", "enc_err") for c in cls.channels):
             raise EffectError(f"{where}: 'channels' must name tau_m, tau_j and/or enc_err, got {cls.channels}")
+        if not cls.current_sensed and tuple(cls.stages) != ("motor",):
+            raise EffectError(f"{where}: current_sensed = False needs stages ('motor',), got {cls.stages}")
         if cls.apply is Effect.apply:
             raise EffectError(f"{where}: must implement apply()")
         if cls.warp and set(cls.warp) != set(cls.stages):

@@ -4,7 +4,9 @@ One thread of the chain kernel handles one (env, leg). An effect's stage functio
 context ``c``, the env, the leg, its column (``col``, in the leg) and its slot (its row in ``c.theta``
 and ``c.state``); it updates the signal of its stage in place:
 
-    command, motor   c.u[env, col]           motor command (N*m, motor side), before / after the clip
+    command, motor   c.u[env, col]           motor command (N*m, motor side), before / after the clip; for a
+                                             motor effect the current does not carry (current_sensed = False)
+                                             the torque from the current, s (1 - lambda) u, in its place
     transmission     c.tau_j[env, col]       joint torque right after tau_j = A tau_m (N*m)
     joint            c.tau_j[env, col]       joint torque at the joint (friction)
     sensor           c.tau_j_meas[env, col]  joint-torque sensor reading (N*m)
@@ -32,6 +34,7 @@ class ChainCtx:
     w_m: wp.array2d(dtype=float)         # motor velocity A^T qd, rad/s
     u: wp.array2d(dtype=float)           # motor command being shaped, N*m
     tau_m: wp.array2d(dtype=float)       # applied motor torque of this step, N*m
+    tau_m_meas: wp.array2d(dtype=float)  # the motor torque the current sensor sees (before the shaft effects), N*m
     tau_prev: wp.array2d(dtype=float)    # applied motor torque of the previous step, N*m
     tau_j: wp.array2d(dtype=float)       # joint torque, N*m
     tau_j_meas: wp.array2d(dtype=float)  # joint-torque sensor reading, N*m

@@ -49,12 +49,14 @@ class Cogging(Effect):
               Param("a_c", "N*m", -10.0, 10.0, 0.0, ((-1.5, -0.4), (0.4, 1.5)), doc="cosine amplitude"),
               Param("n", "1/rev", 1.0, 24.0, 6.0, ((4.0, 8.0),), nuisance=True, discrete=True,
                     doc="periods per motor revolution (an integer: a design parameter of the motor)"))
-    channels = ("tau_m", "tau_j", "enc_err")
+    channels = ("tau_j", "enc_err")
+    current_sensed = False  # a torque of the magnets at the shaft, not a current
     description = ("The motor's magnets and slots make a torque ripple periodic in the motor angle theta_m = "
                    "(A^T q)_i: u' = u + a_s sin(n theta_m) + a_c cos(n theta_m), n periods per revolution "
                    "(amplitude sqrt(a_s^2 + a_c^2)). n is an integer set by the motor's slots and poles: the "
                    "screening picks it from the residual's periodogram in the motor angle (n = 1 .. 24) and the fit "
-                   "holds it there; a_s and a_c are fitted.")
+                   "holds it there; a_s and a_c are fitted. The ripple is no current: the current sensor (tau_m) "
+                   "does not see it, the joint torques and the motion do.")
     excitation = "slow motion over several motor revolutions at low load"
     warp = {"motor": cogging_wp}
 
@@ -73,11 +75,13 @@ class ThermalDerating(Effect):
     index = "motor"
     params = (Param("alpha", "1/(N*m)^2", 0.0, 0.01, 0.0, ((2e-4, 8e-4),), doc="derating per unit heat"),
               Param("T_th", "s", 0.5, 600.0, 20.0, ((5.0, 60.0),), nuisance=True, doc="thermal time constant"))
-    channels = ("tau_m", "tau_j", "enc_err")
+    channels = ("tau_j", "enc_err")
+    current_sensed = False  # the torque per ampere falls; the driver's current does not
     description = ("Copper and magnets lose torque constant with temperature. The heat follows the power "
                    "dissipated, ~u^2: H[t] = a H[t-1] + (1 - a) u[t]^2, a = T_th / (T_th + dt), H = 0 (cold) at the "
                    "start; the motor applies u' = u max(1 - alpha H, 0). A residual that grows with the time "
-                   "integral of the squared torque is its signature.")
+                   "integral of the squared torque is its signature. The driver still delivers the commanded "
+                   "current, so the current sensor (tau_m) does not see the loss; the joint torques do.")
     excitation = "a long run at high torque (minutes), then the same motion cold"
     warp = {"motor": thermal_derating_wp}
     state_floats = 1
