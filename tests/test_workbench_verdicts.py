@@ -116,3 +116,16 @@ def test_thermal_loss_is_found_as_thermal_derating(params):
     assert res.verdict.status == "done", res.verdict.text
     assert res.fit.estimate("thermal_derating@right_hip_pitch", "alpha").value == pytest.approx(0.002, rel=0.05)
     assert res.fit.estimate("thermal_derating@right_hip_pitch", "T_th").value == pytest.approx(5.0, rel=0.1)
+
+
+def test_every_motor_keeps_only_the_motors_that_have_the_effect(params):
+    """Delays on two motors only (4 ms and 6 ms): the every-motor candidate is tried (two joints significant),
+    and after its fit only the two delayed motors are kept (the others are not away from d = 0), named so."""
+    res = _loop(params, [{"name": "delay", "joint": "left_hip_roll", "d": 0.004},
+                         {"name": "delay", "joint": "right_hip_yaw", "d": 0.006}], seed=8)
+    accepted = [s.label for s in res.ladder[1:] if s.accepted]
+    assert accepted == ["+ delay@left_hip_roll,right_hip_yaw"], accepted
+    assert sorted(i.label(res.model.data.joint_names) for i in res.model.instances) == [
+        "delay@left_hip_roll", "delay@right_hip_yaw"]
+    for joint, d in (("left_hip_roll", 0.004), ("right_hip_yaw", 0.006)):
+        assert res.fit.estimate(f"delay@{joint}", "d").value == pytest.approx(d, abs=2e-4)

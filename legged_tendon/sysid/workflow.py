@@ -482,6 +482,10 @@ def run_loop(model: Model, *, strategy: str = "single", max_rounds: int | None =
             if tried is None:
                 continue
             new, fit = tried
+            if label.endswith(EVERY):  # the members kept after the fit: "every motor" only if it is all of them
+                kept = [i for i in new.instances if i not in model.instances and i.effect.name == group[0].name]
+                if len(kept) < new.data.inputs.D:
+                    label = f"+ {group[0].name}@" + ",".join(names[i.joint] for i in kept)
             step = evaluate_step(new, label, fit)
             step.d_aic, step.d_bic = step.aic - current.aic, step.bic - current.bic
             step.accepted = False
