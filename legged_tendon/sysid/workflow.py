@@ -8,8 +8,8 @@
         strategy "grouped": for the top effects (at most ``tries`` names): add the effect on every joint
                             where it is significant, refit jointly, drop members fitted at their null;
                             of the groups accepted keep the one with the largest margin
-        either strategy:    a motor effect significant at two joints or more is also tried on every
-                            motor (every_motor: a latency of the whole bus)
+        either strategy:    an effect of the command path (delay, motor lag) significant at two joints
+                            or more is also tried on every motor (every_motor: a latency of the whole bus)
         accepted = the held-out weighted RSS falls by more than 2 per added parameter
         stop when nothing is significant or no candidate is accepted
 
@@ -316,7 +316,7 @@ SHARED_STAGES = {"command"}  # effects of the command path (a delay or lag of th
 
 def every_motor(model: Model, sig: Sequence) -> tuple[str, list] | None:
     """The top significant motor effect on every motor that does not carry it yet, all from the top candidate's
-    parameters (a bus latency or one driver model is common to every motor): (label, candidates), or None when
+    parameters (a latency of the bus, a torque loop that every driver shares): (label, candidates), or None when
     the top effect is not an effect of the command path (SHARED_STAGES: a motor's cogging or an encoder's offset
     is its own) or is significant at fewer than 2 joints. Members not away from their null (a Bonferroni interval
     over the group) are dropped after the fit (_try_group).
@@ -483,7 +483,7 @@ def run_loop(model: Model, *, strategy: str = "single", max_rounds: int | None =
                 continue
             new, fit = tried
             if label.endswith(EVERY):  # the members kept after the fit: "every motor" only if it is all of them
-                kept = [i for i in new.instances if i not in model.instances and i.effect.name == group[0].name]
+                kept = new.instances[len(model.instances):]  # _try_group appends the kept members
                 if len(kept) < new.data.inputs.D:
                     label = f"+ {group[0].name}@" + ",".join(names[i.joint] for i in kept)
             step = evaluate_step(new, label, fit)
