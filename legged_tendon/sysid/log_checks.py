@@ -88,16 +88,15 @@ def unit_warnings(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray], 
     if "tau_j" in log:  # the joint torque follows A tau_m (or the clipped command A tau_cmd without tau_m)
         ratios = _tau_j_ratios(log, params, raw)
         k = np.tile(params.k, L)
-        fits = _tau_j_fit(log, params, raw)
-        for j, ratio in ratios if "tau_m" in log else ():
+        for j, ratio, r2 in ratios if "tau_m" in log else ():
             for fac, what in ((1.0 / k[j], "tau_j looks like a motor-side torque"),
                               (k[j], "tau_m looks like a joint-side torque")):
                 # a unit slip scales the whole signal: the scaled prediction must explain tau_j (a large model
                 # error on a joint with a small torque, e.g. a coupled motor's cogging, also moves the factor)
-                if k[j] != 1.0 and abs(ratio - fac) < 0.15 * fac and fits.get(j, 0.0) >= UNIT_FIT_R2:
+                if k[j] != 1.0 and abs(ratio - fac) < 0.15 * fac and r2 >= UNIT_FIT_R2:
                     out.append(f"{src}: tau_j of {log.joint_names[j]} is {ratio:.3g} x (A tau_m) (1 expected, gear "
                                f"ratio {k[j]:g}): {what}?")
-        flipped = [(j, v) for j, v in ratios if v < -0.5]
+        flipped = [(j, v) for j, v, _ in ratios if v < -0.5]
         if flipped:
             against = "A tau_m" if "tau_m" in log else "A tau_cmd"
             out.append(f"{src}: tau_j of {_joints(log, flipped)} is {_span(flipped)} x ({against}) (about 1 expected): "
@@ -143,30 +142,21 @@ def _tau_j_pred(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray]) ->
     return pred, {j // M for j in range(log.num_joints) if np.ptp(tm[:, j]) == 0.0}
 
 
-def _tau_j_ratios(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray]) -> list[tuple[int, float]]:
-    """(column, least-squares factor of tau_j on its prediction, _tau_j_pred) for the joints whose two signals both
-    vary and whose leg has no dead motor column (no ratio to judge there)."""
+UNIT_FIT_R2 = 0.8  # share of tau_j's variance the scaled prediction must explain before a factor is called a unit
+
+
+def _tau_j_ratios(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray]) -> list[tuple[int, float, float]]:
+    """(column, least-squares factor of tau_j on its prediction (_tau_j_pred), R^2 of tau_j on that multiple) for the
+    joints whose two signals both vary and whose leg has no dead motor column (no ratio to judge there)."""
     pred, dead_legs = _tau_j_pred(log, params, raw)
     tj = log["tau_j"]
     out = []
     for j in range(log.num_joints):
         x, y = pred[:, j], tj[:, j]
         if j // params.joints_per_leg not in dead_legs and np.std(x) > 1e-3 and np.std(y) > 1e-3:
-            out.append((j, float(x @ y / (x @ x))))
-    return out
-
-
-UNIT_FIT_R2 = 0.8  # share of tau_j's variance the scaled prediction must explain before a factor is called a unit
-
-
-def _tau_j_fit(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray]) -> dict[int, float]:
-    """Column -> R^2 of tau_j on its least-squares multiple of the prediction (the columns of _tau_j_ratios)."""
-    pred, _ = _tau_j_pred(log, params, raw)
-    out = {}
-    for j, ratio in _tau_j_ratios(log, params, raw):
-        y = log["tau_j"][:, j]
-        den = float(np.sum((y - y.mean()) ** 2))
-        out[j] = 1.0 - float(np.sum((y - ratio * pred[:, j]) ** 2)) / den if den > 0 else 0.0
+            ratio = float(x @ y / (x @ x))
+            r2 = 1.0 - float(np.sum((y - ratio * x) ** 2)) / float(np.sum((y - y.mean()) ** 2))
+            out.append((j, ratio, r2))
     return out
 
 
@@ -177,7 +167,7 @@ def flipped_columns(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray]
     for name, fn in (("tau_m", _tau_m_slopes), ("tau_j", _tau_j_ratios)):
         if name in log:
             mask = np.zeros(log.num_joints, dtype=bool)
-            mask[[j for j, v in fn(log, params, raw) if v < -0.5]] = True
+            mask[[row[0] for row in fn(log, params, raw) if row[1] < -0.5]] = True
             out[name] = mask
     return out
 
