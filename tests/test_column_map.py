@@ -110,3 +110,23 @@ def test_a_missing_column_names_the_closest(log, tmp_path):
     cmap.write_text(cmap.read_text().replace('"cur_{joint}"', '"curr_{joint}"'))
     with pytest.raises(LogError, match="closest: 'cur_left_hip_pitch'"):
         read_mapped_csv(csv, load_column_map(cmap))
+
+
+def test_a_schema_csv_with_the_robots_own_extra_columns_is_read_without_them(log, tmp_path, capsys):
+    """Columns that are neither schema channels nor x_ extras (a battery voltage, an IMU axis) are left
+    out with one warning that names them; the comparison equals the log's without them."""
+    from legged_tendon.measurements import write_log
+
+    plain = write_log(log, tmp_path / "plain.csv")
+    assert main(["compare", "--log", str(plain)]) == 0
+    want = capsys.readouterr().out
+    lines = plain.read_text().splitlines()
+    extra = tmp_path / "extra.csv"
+    extra.write_text("\n".join([lines[0] + ",battery_V,imu.ax"] + [ln + ",48.2,0.1" for ln in lines[1:]]) + "\n")
+    (tmp_path / "extra.csv.meta.json").write_text((tmp_path / "plain.csv.meta.json").read_text())
+    assert main(["compare", "--log", str(extra)]) == 0
+    got = capsys.readouterr()
+    assert "ignoring 2 column(s) that are not schema channels: battery_V, imu" in got.err
+    table = [ln for ln in want.splitlines() if ln.startswith(("tau_m ", "tau_j "))]
+    assert table and all(ln in got.out for ln in table)
+    assert extra.read_text().splitlines()[0].endswith(",battery_V,imu.ax")  # the user's file is untouched

@@ -99,6 +99,16 @@ def validate_meta(meta: dict[str, Any], source: str = "") -> None:
                            f"{spec.unit!r} (convert the data to SI before logging)")
 
 
+def drop_unknown_channels(log: Log) -> tuple[Log, list[str]]:
+    """The log without its channels that are neither schema channels nor user extras (``x_...``), and
+    their names: what a reader that tolerates a robot's own extra columns (battery voltage, IMU, ...)
+    keeps. The input log is not changed."""
+    unknown = [n for n in log.channels if n not in CHANNELS and not is_extra(n)]
+    if not unknown:
+        return log, []
+    return Log({k: v for k, v in log.channels.items() if k not in unknown}, log.meta), unknown
+
+
 def _check_names(log: Log, required: Iterable[str] | None, src: str) -> None:
     for name in log.channels:
         if name not in CHANNELS and not is_extra(name):

@@ -26,6 +26,7 @@ from legged_tendon.measurements._files import check_input, read_map_file
 from legged_tendon.measurements.clean import clean_log
 from legged_tendon.measurements.column_map import ColumnMap, load_column_map, read_mapped_csv
 from legged_tendon.measurements.concat import concat_logs
+from legged_tendon.measurements.validate import drop_unknown_channels
 from legged_tendon.sysid import plots
 from legged_tendon.sysid.compare import CompareResult
 from legged_tendon.sysid.data import REQUIRED, ReplayConfig
@@ -136,6 +137,11 @@ def _read_one(path: str | Path, topic_map: str | Path | None, start: float | Non
             if len(names) != log.num_joints:
                 raise LogError(f"{topic_map}: {len(names)} joint_names for a log of {log.num_joints} joints")
             log = Log(log.channels, {**log.meta, "joint_names": list(names)})
+    log, unknown = drop_unknown_channels(log)
+    if unknown:
+        warnings.warn(f"{path}: ignoring {len(unknown)} column(s) that are not schema channels: "
+                      f"{', '.join(unknown[:6])}{' ...' if len(unknown) > 6 else ''} (name your own columns x_..., "
+                      "or read a robot's own names with --column-map)", LogWarning, stacklevel=3)
     log = select_window(log, start, end, str(path))
     # NaN/inf samples (dropouts), repeated samples (a logger that wrote one twice), spikes and wrapped
     # encoders are allowed: the replay makes them good and leaves them out (measurements.clean, sysid.data.prepare)
