@@ -367,7 +367,7 @@ MUTATIONS: list[Mutation] = [
       "arr[~good, j] = np.interp(t[~good], t[good], arr[good, j])", "arr[~good, j] = 0.0",
       "tests/test_dropouts.py::test_non_finite_values_are_interpolated_in_time_per_column"),
     m("joint_columns_by_position", "workbench", "legged_tendon/measurements/joint_order.py",
-      "chans[name] = arr[:, perm] if per_joint else arr", "chans[name] = arr",
+      "chans[name] = arr[:, idx] if per_joint else arr", "chans[name] = arr",
       "tests/test_joint_order.py::test_columns_are_permuted_by_name_into_the_robot_order",
       "tests/test_joint_order.py::test_the_replay_of_a_reordered_log_is_the_replay_of_the_original"),
     m("repeated_sample_kept", "workbench", "legged_tendon/measurements/repeats.py",

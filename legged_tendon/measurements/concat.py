@@ -19,15 +19,11 @@ from collections.abc import Sequence
 import numpy as np
 
 from legged_tendon.measurements.log import Log
-from legged_tendon.measurements.schema import CHANNELS, LogError, is_extra
+from legged_tendon.measurements.joint_order import permute_joints
+from legged_tendon.measurements.schema import LogError
 
 PAUSE_S = 1.0  # s from the end of one run to the start of the next on the joined time axis
 MUST_AGREE = ("conventions", "sensor_pipeline")  # metadata that changes how a run is replayed
-
-
-def _per_joint(name: str, arr: np.ndarray, D: int) -> bool:
-    spec = CHANNELS.get(name)
-    return (spec is not None and spec.width == "D") or (is_extra(name) and arr.ndim == 2 and arr.shape[1] == D)
 
 
 def _in_order(log: Log, names: list[str], src: str, first: str) -> Log:
@@ -39,10 +35,7 @@ def _in_order(log: Log, names: list[str], src: str, first: str) -> Log:
         extra, missing = sorted(set(own) - set(names)), sorted(set(names) - set(own))
         raise LogError(f"{src}: joints differ from {first}'s (only here: {extra or 'none'}; only there: "
                        f"{missing or 'none'})")
-    perm = np.asarray([own.index(n) for n in names])
-    D = len(own)
-    chans = {k: (v[:, perm] if _per_joint(k, v, D) else v) for k, v in log.channels.items()}
-    return Log(chans, {**log.meta, "joint_names": list(names)})
+    return permute_joints(log, [own.index(n) for n in names], names)
 
 
 def concat_logs(logs: Sequence[Log], sources: Sequence[str], pause_s: float = PAUSE_S) -> tuple[Log, str | None]:

@@ -86,12 +86,17 @@ def to_robot_order(log: Log, robot_names: Sequence[str], joints_per_leg: int, so
     expect = [robot[leg * joints_per_leg + j] for leg in sorted(legs) for j in range(joints_per_leg)]
     if names == expect:
         return log, note
-    perm = np.asarray(order)
-    D = len(names)
+    return permute_joints(log, order, expect), note
+
+
+def permute_joints(log: Log, perm: Sequence[int], names: Sequence[str]) -> Log:
+    """``log`` with column ``perm[k]`` of every per-joint channel (the schema's ``"D"`` channels and the
+    ``x_`` extras of that width) moved to column k, and ``names`` as its joint names (not modified)."""
+    idx = np.asarray(perm, dtype=int)
+    D = len(log.joint_names)
     chans = {}
     for name, arr in log.channels.items():
         spec = CHANNELS.get(name)
         per_joint = (spec is not None and spec.width == "D") or (is_extra(name) and arr.ndim == 2 and arr.shape[1] == D)
-        chans[name] = arr[:, perm] if per_joint else arr
-    out = Log(chans, {**log.meta, "joint_names": expect})
-    return out, note
+        chans[name] = arr[:, idx] if per_joint else arr
+    return Log(chans, {**log.meta, "joint_names": list(names)})
