@@ -108,3 +108,26 @@ print("STDERR", " | ".join(err.getvalue().splitlines()))
     assert lines.get("RESULT") == "2 2 0", r.stdout[-3000:] + r.stderr[-3000:]
     assert "unknown effect 'torque_drift'" in lines["STDERR"]
     assert "no_such_effects.py" in lines["STDERR"] and "no such file" in lines["STDERR"]
+
+
+def test_workbench_effects_lists_the_library_and_a_user_file(capsys):
+    """``workbench.py effects``: one row per registered effect with its stages and parameter units; a user file
+    given with --effects is listed; ``--effect NAME`` prints that effect's bounds; a typo is one line naming the
+    closest name."""
+    from legged_tendon.actuator.effects import get_effect
+    from legged_tendon.sysid.cli import main
+
+    assert main(["effects", "--effects", str(DRIFT)]) == 0
+    rows = {ln.split()[0]: ln for ln in capsys.readouterr().out.splitlines()[1:-1]}
+    assert set(rows) == set(effect_names()) and "torque_drift" in rows
+    for name in ("cogging", "delay", "torque_drift"):
+        eff = get_effect(name)
+        assert rows[name].split()[1] == ",".join(eff.stages)
+        assert all(f"{p.name} ({p.unit})" in rows[name] for p in eff.params)
+    assert main(["effects", "--effect", "dead_zone"]) == 0
+    out = capsys.readouterr().out
+    p = get_effect("dead_zone").params[0]
+    assert f"bounds [{p.lower:g}, {p.upper:g}]" in out and p.unit in out
+    assert main(["effects", "--effect", "deadzone"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "unknown effect 'deadzone' (did you mean 'dead_zone'?" in err and len(err.splitlines()) == 1

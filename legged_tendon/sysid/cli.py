@@ -9,6 +9,7 @@
     export     identify, then write the accepted effects into a copy of the actuator file (+ DR ranges)
     report     the whole loop as an HTML report (progress on stderr)
     coverage   validation on generated data: interval coverage over seeds for one effect
+    effects    the effect library (built-in + user effects): stages, parameters with units and bounds
 
 Every error is one line on stderr (``workbench.py: error: ...``, naming the flag, file or value) and exit
 status 2: argparse's usage errors included, and output paths (--out, --json, --export) are checked before
@@ -180,6 +181,10 @@ def build_parser() -> argparse.ArgumentParser:
     loop_args(p)
     p.add_argument("--overwrite", action="store_true", help="reuse a non-empty output folder")
 
+    f = sub.add_parser("effects", help="list the effect library (or one effect in full: --effect NAME)")
+    f.add_argument("--effect", default=None, metavar="NAME", help="print one effect in full (equation, parameters)")
+    f.add_argument("--effects", action="append", default=[], metavar="FILE",
+                   help="Python file with user effects to register first (repeatable; as $LEGGED_TENDON_EFFECTS)")
     v = sub.add_parser("coverage", help="interval coverage over seeds on generated data")
     v.add_argument("--robot", default="tendon_biped")
     v.add_argument("--params", default=None)
@@ -427,6 +432,33 @@ def _os_error(exc: OSError) -> str:
     return str(exc)
 
 
+def cmd_effects(args) -> int:
+    """The library as a table (name, stages, column kind, simulatable, parameters) or one effect in full."""
+    import textwrap
+
+    from legged_tendon.actuator.effects import effect_names, get_effect
+
+    if args.effect is not None:
+        eff = get_effect(args.effect)  # EffectError naming the known ones
+        print(f"{eff.name}: {eff.title or eff.name}")
+        print(f"  stages {', '.join(eff.stages)}; one per {eff.index}; seen in {', '.join(eff.channels)}; "
+              f"{'simulatable (Warp stages)' if eff.simulatable() else 'workbench only (no Warp stages)'}")
+        for line in textwrap.wrap(eff.description or "(no description)", 100):
+            print(f"  {line}")
+        print(f"  excitation that shows it: {eff.excitation}")
+        for p in eff.params:
+            tag = " (integer)" if p.discrete else ""
+            print(f"  {p.name:<10} {p.unit:<10} bounds [{p.lower:g}, {p.upper:g}]  null {p.null:g}{tag}  {p.doc}")
+        return 0
+    print(f"{'effect':<24} {'stages':<22} {'per':<6} {'sim':<4} parameters (unit)")
+    for name in effect_names():
+        eff = get_effect(name)
+        pars = ", ".join(f"{p.name} ({p.unit})" for p in eff.params)
+        print(f"{name:<24} {','.join(eff.stages):<22} {eff.index:<6} {'yes' if eff.simulatable() else 'no':<4} {pars}")
+    print("(workbench.py effects --effect NAME: the equation and the bounds; docs/workbench.md: adding your own)")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
@@ -450,7 +482,7 @@ def _dispatch(args: argparse.Namespace) -> int:
             load_effect_modules(args.effects, where="--effects")
         return {"generate": cmd_generate, "compare": cmd_compare, "analyse": cmd_analyse, "diagnose": cmd_diagnose,
                 "refit": cmd_refit, "identify": cmd_identify, "export": cmd_export, "report": cmd_report,
-                "coverage": cmd_coverage}[args.cmd](args)
+                "coverage": cmd_coverage, "effects": cmd_effects}[args.cmd](args)
     except (LogError, EffectError, ActuatorParamsError, RobotParamsError, ExportError, ValueError) as exc:
         return _err(str(exc))
     except BrokenPipeError:  # output piped into head & co.

@@ -21,6 +21,7 @@ the simulator when they have Warp stages (docs/workbench.md, "Adding your own ef
 
 from __future__ import annotations
 
+import difflib
 from typing import TypeVar
 
 from legged_tendon.actuator.effects.base import Effect, EffectError
@@ -55,7 +56,9 @@ def get_effect(name: str) -> Effect:
     try:
         return _REGISTRY[name]
     except KeyError:
-        raise EffectError(f"unknown effect {name!r} (known: {', '.join(sorted(_REGISTRY))})") from None
+        close = difflib.get_close_matches(str(name), list(_REGISTRY), n=1)
+        hint = f"did you mean {close[0]!r}? " if close else ""
+        raise EffectError(f"unknown effect {name!r} ({hint}known: {', '.join(sorted(_REGISTRY))})") from None
 
 
 def effect_names() -> list[str]:
