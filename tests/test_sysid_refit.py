@@ -72,6 +72,36 @@ def test_robust_loss_resists_outliers(params, robot):
     plain = refit(model, [EffectInstance(eff, 0, eff.null())], loss="linear", eiv=0)
     err = lambda f: abs(f.estimate("coulomb_viscous@left_hip_pitch", "F_c").value - 2.0)
     assert err(robust) < 0.2 * err(plain)
+    # the robust fit's intervals are those of its own cost (M-estimate): centred on the estimate, and the cost
+    # check along them agrees with the quadratic prediction (no likelihood-ratio switch)
+    for name in ("F_c", "b"):
+        e = robust.estimate("coulomb_viscous@left_hip_pitch", name)
+        lo, hi = e.value - e.ci[0], e.ci[1] - e.value
+        assert 0.5 < lo / hi < 2.0, (name, e.ci, e.value)
+        assert "likelihood ratio" not in e.ci_method
+
+
+@pytest.mark.parametrize("loss", ["linear", "soft_l1", "huber", "cauchy"])
+def test_loss_weights_are_the_derivatives_of_the_loss_cost(loss):
+    """psi = (1/2) d cost / dr and w = (1/2) d^2 cost / dr^2 per residual (the M-estimate's score and
+    curvature), by central differences of loss_cost on random residuals (huber: away from its kink;
+    cauchy: w clipped at 0 where the cost is concave)."""
+    from legged_tendon.sysid.refit import F_SCALE, loss_cost, loss_weights
+
+    rng = np.random.default_rng(0)
+    r = np.concatenate([rng.normal(0, 2.0, 200), rng.normal(0, 20.0, 50), [0.0, 1e-3, -7.5]])
+    if loss == "huber":
+        r = r[np.abs(np.abs(r) - F_SCALE) > 1e-2]
+    h = 1e-4
+    c = lambda x: np.array([loss_cost(np.array([v]), loss) for v in x])
+    d1 = (c(r + h) - c(r - h)) / (2 * h)
+    d2 = (c(r + h) - 2 * c(r) + c(r - h)) / h**2
+    psi, w = loss_weights(r, loss)
+    np.testing.assert_allclose(2 * psi, d1, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(2 * w, np.maximum(d2, 0.0) if loss == "cauchy" else d2, rtol=1e-4, atol=1e-4)
+    assert loss_cost(r, loss) == pytest.approx(c(r).sum())
+    with pytest.raises(ValueError, match="loss"):
+        loss_weights(r, "l1")
 
 
 def test_bound_and_identifiability_warnings(null_model):

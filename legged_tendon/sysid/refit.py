@@ -8,14 +8,16 @@
   effects that are not smooth in their parameters (``screen == "profile"``: saturation limits,
   backlash) and whenever least squares stops without converging, a bounded Nelder-Mead search on the
   same robust cost follows, polished by a second least-squares run; the better result is kept.
-* **Intervals.** 95 % intervals from the Jacobian at the optimum. The covariance is the
-  heteroscedasticity- and autocorrelation-consistent sandwich H^-1 S H^-1 (H = J^T J, S = Newey-West
-  sum of the per-sample score outer products with a Bartlett window), which stays honest when the
-  residuals are not white; ``ci="iid"`` gives s^2 (J^T J)^-1. **Check:** the cost is evaluated at the
-  two ends of each interval along the interval's own direction (the other parameters moved with
-  it). Where it differs from the quadratic prediction by more than a factor 2, the end points are
-  replaced by the points along that direction where the cost reaches the predicted value
-  (likelihood-ratio interval) and the parameter is marked.
+* **Intervals.** 95 % intervals from the Jacobian at the optimum, those of the M-estimate of the fit's
+  own loss: H = J^T diag(w) J and the score residual psi = rho'(z) r (``loss_weights``; for the
+  default soft_l1, a residual beyond F_SCALE noise units counts less in both). The covariance is the
+  heteroscedasticity- and autocorrelation-consistent sandwich H^-1 S H^-1 (S = Newey-West sum of the
+  per-sample score outer products J_k psi_k with a Bartlett window), which stays honest when the
+  residuals are not white; ``ci="iid"`` gives Huber's s_psi^2 H^-1 J^T J H^-1 ("linear": s^2 (J^T J)^-1).
+  **Check:** the fit's cost (``loss_cost``) is evaluated at the two ends of each interval along the
+  interval's own direction (the other parameters moved with it). Where it differs from the quadratic
+  prediction by more than a factor 2, the end points are replaced by the points along that direction
+  where the cost reaches the predicted value (likelihood-ratio interval) and the parameter is marked.
 * **Input errors.** The effects see estimated joint states, not true ones (errors in variables):
   refits on replicates with the encoder noise doubled (SIMEX) and with the state estimator's
   window halved bound the bias this causes; each interval is widened by that bound
@@ -127,6 +129,40 @@ class FitResult:
 def _robust(r: np.ndarray) -> float:
     z = (r / F_SCALE) ** 2
     return float(F_SCALE**2 * np.sum(2.0 * (np.sqrt(1.0 + z) - 1.0)))
+
+
+def loss_cost(r: np.ndarray, loss: str) -> float:
+    """The fit's cost sum C^2 rho(r^2 / C^2) of weighted residuals ``r`` (C = F_SCALE; "linear": r @ r)."""
+    z = (np.asarray(r) / F_SCALE) ** 2
+    if loss == "linear":
+        rho = z
+    elif loss == "soft_l1":
+        rho = 2.0 * (np.sqrt(1.0 + z) - 1.0)
+    elif loss == "huber":
+        rho = np.where(z <= 1.0, z, 2.0 * np.sqrt(z) - 1.0)
+    elif loss == "cauchy":
+        rho = np.log1p(z)
+    else:
+        raise ValueError(f"loss: unknown {loss!r}")
+    return float(F_SCALE**2 * np.sum(rho))
+
+
+def loss_weights(r: np.ndarray, loss: str) -> tuple[np.ndarray, np.ndarray]:
+    """(psi, w) of the fit's loss at residuals ``r``: the score residual psi = rho'(z) r (half the cost's
+    gradient is J^T psi) and the Gauss-Newton curvature weight w = rho'(z) + 2 z rho''(z) >= 0 (half the
+    cost's Hessian is J^T diag(w) J); z = (r / C)^2. "linear": (r, 1)."""
+    r = np.asarray(r, dtype=float)
+    z = (r / F_SCALE) ** 2
+    if loss == "linear":
+        return r, np.ones_like(r)
+    if loss == "soft_l1":
+        return r / np.sqrt(1.0 + z), (1.0 + z) ** -1.5
+    if loss == "huber":
+        inner = z <= 1.0
+        return np.where(inner, r, F_SCALE * np.sign(r)), inner.astype(float)
+    if loss == "cauchy":
+        return r / (1.0 + z), np.maximum((1.0 - z) / (1.0 + z) ** 2, 0.0)
+    raise ValueError(f"loss: unknown {loss!r}")
 
 
 INWARD = 0.01  # start at least this far inside the bounds (normalised units: 1 % of a typical value)
@@ -287,7 +323,7 @@ def refit(base: Model, instances: Sequence[EffectInstance], *, loss: str = "soft
             method += " (Nelder-Mead check: no better point)"
     r = prob.fun(x)
     J = prob.jac(x)
-    est, cov, corr, cond, warns = _intervals(prob, x, r, J, ci)
+    est, cov, corr, cond, warns = _intervals(prob, x, r, J, ci, loss)
     fitted = prob.instances(x)
     if eiv and base.data.q_meas is not None:
         bias = input_noise_bias(base, fitted, cols, loss, replicates=eiv)
@@ -301,24 +337,28 @@ def refit(base: Model, instances: Sequence[EffectInstance], *, loss: str = "soft
                      prob.evaluations, cols)
 
 
-def _intervals(prob: Problem, x: np.ndarray, r: np.ndarray, J: np.ndarray, ci: str):
+def _intervals(prob: Problem, x: np.ndarray, r: np.ndarray, J: np.ndarray, ci: str, loss: str = "linear"):
+    """Intervals of the M-estimate of ``loss``: H = J^T diag(w) J (half the cost's Hessian), the score
+    residual psi in place of r (``loss_weights``; "linear": the least-squares formulas), and the
+    likelihood-ratio check on the same cost the fit minimised."""
     P = x.size
     N = r.size
-    H = J.T @ J
+    psi, w = loss_weights(r, loss)
+    H = J.T @ (J * w[:, None])
     warns: list[str] = []
     cond = float(np.linalg.cond(H)) if P else 1.0
     Hinv = np.linalg.pinv(H)
-    s2 = float(r @ r) / max(N - P, 1)
+    s2 = float(psi @ psi) / max(N - P, 1)
+    cov_iid = s2 * Hinv @ (J.T @ J) @ Hinv  # Huber's E psi^2 / (E psi')^2 (J^T J)^-1; "linear": s^2 (J^T J)^-1
     if ci == "hac":
-        S = newey_west(J, r, prob.obj.n)
+        S = newey_west(J, psi, prob.obj.n)
         cov_x = Hinv @ S @ Hinv
         method = "jacobian (HAC)"
     else:
-        cov_x = s2 * Hinv
+        cov_x = cov_iid
         method = "jacobian (iid)"
     # the sandwich can only be trusted if it is not smaller than the iid one in a direction where the
     # residual is plain noise: keep the larger variance per parameter (conservative)
-    cov_iid = s2 * Hinv
     d = np.sqrt(np.maximum(np.maximum(np.diag(cov_x), np.diag(cov_iid)), 0.0))  # pinv: tiny negatives possible
     scale_fix = np.where(np.diag(cov_x) > 0, d / np.sqrt(np.maximum(np.diag(cov_x), 1e-300)), 1.0)
     cov_x = cov_x * scale_fix[:, None] * scale_fix[None, :]
@@ -331,7 +371,7 @@ def _intervals(prob: Problem, x: np.ndarray, r: np.ndarray, J: np.ndarray, ci: s
     lo_b, hi_b = prob.to_theta(prob.lo), prob.to_theta(prob.hi)
     labels = [inst.label(prob.base.data.joint_names) for inst in prob.free for _ in inst.effect.params]
     pnames = [p.name for inst in prob.free for p in inst.effect.params]
-    rss0 = float(r @ r)
+    cost0 = loss_cost(r, loss)
     units = [p.unit for inst in prob.free for p in inst.effect.params]
     for i in range(P):
         unit = units[i]
@@ -347,10 +387,10 @@ def _intervals(prob: Problem, x: np.ndarray, r: np.ndarray, J: np.ndarray, ci: s
         if pred > 0 and np.isfinite(pred):
             X = np.array([x + v, x - v])
             R = prob.evaluate(X)
-            act = np.einsum("ck,ck->c", R, R) - rss0
+            act = np.array([loss_cost(row, loss) for row in R]) - cost0
             ratio = act / pred
             if np.any((ratio < 0.5) | (ratio > 2.0)):
-                ends = _lr_ends(prob, x, v, pred, rss0, i)
+                ends = _lr_ends(prob, x, v, pred, cost0, i, loss)
                 lo, hi = min(ends), max(ends)
                 lo, hi = min(lo, theta[i]), max(hi, theta[i])
                 m_i = "likelihood ratio"
@@ -378,13 +418,14 @@ def _intervals(prob: Problem, x: np.ndarray, r: np.ndarray, J: np.ndarray, ci: s
     return ests, cov, corr, cond, warns
 
 
-def _lr_ends(prob: Problem, x: np.ndarray, v: np.ndarray, target: float, rss0: float, i: int
-             ) -> tuple[float, float]:
-    """Values of parameter i along x +- a v where the cost has risen by ``target`` (grid + interpolation)."""
+def _lr_ends(prob: Problem, x: np.ndarray, v: np.ndarray, target: float, cost0: float, i: int,
+             loss: str = "linear") -> tuple[float, float]:
+    """Values of parameter i along x +- a v where the fit's cost (``loss_cost``) has risen by ``target``
+    (grid + interpolation)."""
     alphas = np.concatenate([np.linspace(0.05, 1.0, 10), np.geomspace(1.2, 8.0, 10)])
     X = np.concatenate([x[None, :] + alphas[:, None] * v[None, :], x[None, :] - alphas[:, None] * v[None, :]])
     R = prob.evaluate(X)
-    d = np.einsum("ck,ck->c", R, R) - rss0
+    d = np.array([loss_cost(row, loss) for row in R]) - cost0
     out = []
     k = len(alphas)
     for sgn, dd in ((1.0, d[:k]), (-1.0, d[k:])):
