@@ -90,3 +90,24 @@ def test_rivals_are_other_quantities_within_the_tie_margin():
     assert got[0][2].startswith("a pause with the motor unloaded") and got[1][2].startswith("an excitation that")
     assert _rivals([_f("q", 0.5), _f("joint_angle_harmonic", 0.5)]) == ()
     assert _rivals([_f("time", 0.2), _f("heat", 0.185)]) != () and _rivals([_f("time", 0.2), _f("heat", 0.17)]) == ()
+
+
+@pytest.mark.parametrize("step, counted", [(0.02, True), (1.6, False)])
+def test_structure_below_the_sensors_rounding_noise_is_not_counted(params, log, step, counted):
+    """A 0.6 N*m ripple in a joint-torque column logged on a lattice of ``step`` N*m: with a fine lattice it is a
+    finding; when its size (0.42 N*m std) is below the rounding noise (step / sqrt 12 = 0.46 N*m) it is listed
+    apart and not counted as something left to explain."""
+    j = log.joint_names.index(KNEE)
+    A = params.torque_map()
+    theta = log["q"][:, : params.joints_per_leg] @ A[:, j]
+    tj = log["tau_j"].copy()
+    tj[:, j] = step * np.round((tj[:, j] + 0.6 * np.sin(6.0 * theta + 0.4)) / step)
+    model = ActuatorBackend(params, (), ReplayConfig()).model(log.with_channels({"tau_j": tj}))
+    assert model.data.resolution["tau_j"][j] == pytest.approx(step / np.sqrt(12.0), rel=1e-6)
+    assert np.all(model.data.resolution["tau_j"][np.arange(log.num_joints) != j] < 0.01)  # unquantised columns: 0
+    a = analyse(model)
+    best = a.best("tau_j", j)
+    assert best.key == "motor_angle" and best.explained >= a.min_share, best.text
+    assert (best in a.findings) is counted and (best in a.below_resolution) is not counted
+    if not counted:
+        assert "below the sensor's rounding noise" in a.format_text()

@@ -51,6 +51,7 @@ from legged_tendon.measurements.joint_order import to_robot_order
 from legged_tendon.sysid.log_checks import dead_channel, dead_columns, flipped_columns, unit_warnings
 from legged_tendon.sysid.metrics import robust_sigma
 from legged_tendon.sysid.phases import phase_labels
+from legged_tendon.sysid.resolution import output_resolution
 
 REQUIRED = ("q", "qd", "m_pos", "tau_cmd")
 SG_ORDER = 3  # polynomial order of the offline Savitzky-Golay state estimate
@@ -131,6 +132,8 @@ class ReplayData:
         left_out: channel -> (D,) True for a column that no fit or test uses: its sensor is dead (a torque column,
             or the encoder error of a motor encoder, that holds one value for the whole log while the joints move)
             or its sign convention is flipped (log_checks.flipped_columns).
+        resolution: channel -> (D,) standard deviation of the sensors' rounding noise in that column's units,
+            from the logged values' quantisation step (``sysid.resolution``; 0: no step found).
     """
 
     log: Log
@@ -149,6 +152,7 @@ class ReplayData:
     sigma: dict[str, np.ndarray] = field(default_factory=dict)
     warnings: tuple[str, ...] = ()
     left_out: dict[str, np.ndarray] = field(default_factory=dict)
+    resolution: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -318,7 +322,10 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
     return ReplayData(log=log, params=params, config=config, inputs=inputs, measured=measured, valid=valid,
                       train=train, held=held, phases=phases,
                       bound={k: bound[k] for k in ("tau_m_bound", "tau_m_bound_lo", "tau_j_safe", "tau_j_safe_lo")},
-                      delay_samples=n, q_meas=q_meas, qd_meas=qd_meas, warnings=tuple(warnings), left_out=left_out)
+                      delay_samples=n, q_meas=q_meas, qd_meas=qd_meas, warnings=tuple(warnings), left_out=left_out,
+                      resolution=output_resolution({"q": raw["q"], "m_pos": raw["m_pos"],
+                                                    **{k: log[k] for k in ("tau_m", "tau_j") if k in log}},
+                                                   measured, lambda x: joint_to_motor_pos(x, A, L)))
 
 
 def state_estimate(q_meas: np.ndarray, qd_meas: np.ndarray, dt: float, config: ReplayConfig

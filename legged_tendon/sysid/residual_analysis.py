@@ -16,7 +16,9 @@ data, so a share above ``min_share`` (default 10 %) names what the residual depe
 regressors of a column are combined additively (backfitting) into its *structured residual*, the part
 the adequacy check compares a library effect's held-out gain with. When a regressor of another quantity
 explains as much as the best one (time and the heat put into a motor rise together under a steady
-excitation), the finding names both and what excitation would tell them apart.
+excitation), the finding names both and what excitation would tell them apart. A finding whose fitted
+component is smaller than the sensor's rounding noise in that column (``ReplayData.resolution``: the logged
+values' quantisation step / sqrt 12) is listed apart (``below_resolution``), not as something left to explain.
 """
 
 from __future__ import annotations
@@ -109,12 +111,16 @@ class ResidualAnalysis:
         by_column: (channel, col) -> every regressor tested, best first.
         structured: (channel, col) -> held-out share explained by the best two regressors together.
         min_share: the threshold used.
+        below_resolution: findings above min_share whose amplitude is below the sensors' rounding noise in
+            that column (``ReplayData.resolution``): structure the sensor cannot resolve, not counted as left
+            to explain.
     """
 
     findings: list[Finding]
     by_column: dict[tuple[str, int], list[Finding]]
     structured: dict[tuple[str, int], float]
     min_share: float
+    below_resolution: list[Finding] = field(default_factory=list)
 
     def best(self, channel: str, col: int) -> Finding | None:
         rows = self.by_column.get((channel, col), [])
@@ -122,8 +128,15 @@ class ResidualAnalysis:
 
     def format_text(self, top: int = 8) -> str:
         if not self.findings:
-            return f"no residual column depends on a tested regressor (threshold {100 * self.min_share:.0f} % held-out)"
-        return "\n".join(f.text for f in self.findings[:top])
+            out = f"no residual column depends on a tested regressor (threshold {100 * self.min_share:.0f} % held-out)"
+        else:
+            out = "\n".join(f.text for f in self.findings[:top])
+        if self.below_resolution:
+            out += "\n" + "; ".join(f"{f.channel} of {f.joint} on {f.regressor} ({f.amplitude:.3g} "
+                                    f"{UNITS.get(f.channel, '')})" for f in self.below_resolution[:3])
+            out += (f" {'is' if len(self.below_resolution) == 1 else 'are'} below the sensor's rounding noise "
+                    "(quantisation step / sqrt 12): not counted")
+        return out
 
 
 def _held_share(y_tr: np.ndarray, y_he: np.ndarray, f_he: np.ndarray, mean_tr: float) -> tuple[float, float]:
@@ -251,6 +264,7 @@ def analyse(model: Model, *, min_share: float = 0.10, columns: list[tuple[str, i
     by_col: dict[tuple[str, int], list[Finding]] = {}
     structured: dict[tuple[str, int], float] = {}
     findings: list[Finding] = []
+    below: list[Finding] = []
     for ch, col in (columns if columns is not None else usable_columns(data)):
         y = res[ch][:, col]
         ok = np.isfinite(y) & data.valid
@@ -272,9 +286,11 @@ def analyse(model: Model, *, min_share: float = 0.10, columns: list[tuple[str, i
             rows[0] = replace(rows[0], rivals=_rivals(rows))
         by_col[(ch, col)] = rows
         structured[(ch, col)] = _additive_share(y, trm, hem, [fits[f.key] for f in rows[:2]])
-        findings += [f for f in rows[:1] if f.explained >= min_share]
+        if rows and rows[0].explained >= min_share:
+            floor = float(data.resolution[ch][col]) if ch in data.resolution else 0.0
+            (findings if rows[0].amplitude >= floor else below).append(rows[0])
     findings.sort(key=lambda f: -f.explained)
-    return ResidualAnalysis(findings, by_col, structured, min_share)
+    return ResidualAnalysis(findings, by_col, structured, min_share, below)
 
 
 def _additive_share(y: np.ndarray, tr: np.ndarray, he: np.ndarray, fits: list[np.ndarray]) -> float:

@@ -38,7 +38,7 @@ from legged_tendon.sysid.model import Model, Objective, estimate_sigma, usable_c
 from legged_tendon.sysid.problem import Problem
 from legged_tendon.sysid.refit import FitResult, refit
 from legged_tendon.sysid.replay import prediction_of
-from legged_tendon.sysid.residual_analysis import ResidualAnalysis, analyse
+from legged_tendon.sysid.residual_analysis import UNITS, ResidualAnalysis, analyse
 
 ACCEPT_PER_PARAM = 2.0
 
@@ -575,6 +575,10 @@ def _verdict(status: str, reason: str, ra: ResidualAnalysis, ambiguities: list[A
         return Verdict("limit", " ".join(parts), (), tuple(ambiguities), un)
     parts.append("Done: no residual column depends on a tested regressor beyond "
                  f"{100 * ra.min_share:.0f} % of its held-out variance, and no library effect is significant.")
+    if ra.below_resolution:
+        parts.append(f"({len(ra.below_resolution)} finding(s) smaller than the sensor's rounding noise not counted, e.g. "
+                     f"{ra.below_resolution[0].channel} of {ra.below_resolution[0].joint}: "
+                     f"{ra.below_resolution[0].amplitude:.2g} {UNITS.get(ra.below_resolution[0].channel, '')}.)")
     return Verdict("done", " ".join(parts), (), tuple(ambiguities), un)
 
 
