@@ -3,8 +3,8 @@
     python legged_tendon/scripts/benchmark_replay.py --device cpu
     python legged_tendon/scripts/benchmark_replay.py --device cuda:0 --samples 2000 --candidates 256
 
-One simulated log (the biped's scripted crouch, ``sysid.newton_logs.record_crouch_log``, 50 Hz, motor
-strength 0.9; or ``--log``) is replayed for C candidates by four methods, all in this run:
+One simulated log (the biped's scripted crouch, ``sysid.newton.logs.record_crouch_log``, 50 Hz, motor
+strength 0.9, recorded on the CPU whatever ``--device``; or ``--log``) is replayed for C candidates by four methods, all in this run:
 
     numpy_ref      the actuator chain's NumPy backend (``actuator.numpy_chain.chain_step``), one
                    call per sample on (C, D) arrays (candidates as rows), measured motor positions
@@ -199,8 +199,10 @@ def main(argv: list[str] | None = None) -> int:
         log = log.slice(None, float(log.time[args.samples - 1]) + 0.5 / log.rate_hz)
     else:
         t0 = time.perf_counter()
-        log = record_crouch_log(seconds=args.samples / RATE_HZ, strength=0.9, device=dev.alias)
-        print(f"# recorded a {log.num_samples}-sample crouch log at {log.rate_hz:g} Hz in "
+        # one env stepped sample by sample: the CPU records it faster than a GPU would (2000 samples took 188 s
+        # on an H200, eager launches of one world); the replays below run on --device
+        log = record_crouch_log(seconds=args.samples / RATE_HZ, strength=0.9, device="cpu")
+        print(f"# recorded a {log.num_samples}-sample crouch log at {log.rate_hz:g} Hz on the CPU in "
               f"{time.perf_counter() - t0:.1f} s (not timed below)")
     setup = task_setup(str(log.meta.get("task", "biped_jump")))
     params = setup.actuator_params
