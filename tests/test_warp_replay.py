@@ -104,3 +104,29 @@ def test_bad_inputs_fail_with_one_line(spec, device, rng):
     short = ReplayInputs(x.q[:, :4], x.qd[:, :4], x.actions[:, :4], x.m_pos[:, :4], x.tau_m[:, :4])
     with pytest.raises(ValueError, match="4 joints"):
         WindowedReplay(spec, short, C, device=device)
+
+
+@pytest.mark.parametrize("window, burn_in", [(T, 0), (16, 5), (7, 3)])
+def test_the_device_cost_is_the_weighted_error_of_the_replay(spec, device, rng, window, burn_in):
+    """cost() equals sum_t,d weight (tau_m - measured)^2 computed in NumPy from the replay's own (T, C, D)
+    output, per candidate; a weight of 0 leaves a sample out; without set_target it refuses."""
+    x = _inputs(spec, rng)
+    strength = np.repeat(np.array([0.8, 0.95, 1.1])[:, None], spec.D, axis=1)
+    rep = WindowedReplay(spec, x, C, window, burn_in, device=device, dt=DT)
+    rep.set_candidates(strength=strength)
+    with pytest.raises(ValueError, match="set_target"):
+        rep.cost()
+    out = rep()
+    measured = out[:, 1] + rng.normal(0.0, 0.5, (T, spec.D))  # near the middle candidate
+    weight = rng.uniform(0.5, 2.0, (T, spec.D))
+    weight[::5] = 0.0
+    rep.set_target(measured, weight)
+    got = rep.cost()
+    want = np.einsum("td,tcd->c", weight, (out - measured[:, None, :]) ** 2)
+    assert got.shape == (C,) and want.min() > 1.0
+    np.testing.assert_allclose(got, want, rtol=2e-5)
+    assert int(np.argmin(got)) == 1
+    with pytest.raises(ValueError, match=r"measured: expected shape"):
+        rep.set_target(measured[:-1])
+    with pytest.raises(ValueError, match="weight"):
+        rep.set_target(measured, -weight)

@@ -12,14 +12,14 @@ import pytest
 from independent_plant import make_plant_log
 
 
-def _loop(params, effects, seed=0, seconds=10.0, noise="coloured"):
+def _loop(params, effects, seed=0, seconds=10.0, noise="coloured", max_rounds=3):
     from legged_tendon.sysid.data import ReplayConfig
     from legged_tendon.sysid.replay import ActuatorBackend
     from legged_tendon.sysid.workflow import run_loop
 
     log, _ = make_plant_log(effects, seconds=seconds, seed=seed, noise=noise)
     model = ActuatorBackend(params, (), ReplayConfig()).model(log)
-    return run_loop(model, max_rounds=3)
+    return run_loop(model, max_rounds=max_rounds)
 
 
 def test_nominal_plant_with_coloured_noise_is_done(params):
@@ -129,3 +129,31 @@ def test_every_motor_keeps_only_the_motors_that_have_the_effect(params):
         "delay@left_hip_roll", "delay@right_hip_yaw"]
     for joint, d in (("left_hip_roll", 0.004), ("right_hip_yaw", 0.006)):
         assert res.fit.estimate(f"delay@{joint}", "d").value == pytest.approx(d, abs=2e-4)
+
+
+def test_a_tie_on_one_joint_is_set_aside_and_the_loop_goes_on(params):
+    """A cogging ripple on a hip roll motor that turns less than one ripple period looks like a joint spring
+    there: neither is added and the verdict names both, while the friction at the left knee is still found;
+    nothing is added on the hip roll's columns (no stand-in for the unresolved explanation)."""
+    res = _loop(params, [{"name": "cogging", "joint": "right_hip_roll", "amplitude": 0.8, "n": 6, "phase": 0.0},
+                         {"name": "coulomb_viscous", "joint": "left_knee_pitch", "F_c": 2.5, "b": 0.4}], seed=2)
+    assert res.verdict.status == "ambiguous", res.verdict.text
+    pair = {lab[2:] for a in res.verdict.ambiguities for lab in a.labels}
+    assert {"cogging@right_hip_roll", "joint_spring@right_hip_roll"} <= pair, res.verdict.text
+    labels = [i.label(res.model.data.joint_names) for i in res.model.instances]
+    assert "coulomb_viscous@left_knee_pitch" in labels, res.verdict.text
+    assert not any(lab.endswith("@right_hip_roll") for lab in labels), labels
+
+
+def test_candidates_are_told_apart_on_their_own_columns(params):
+    """A joint-encoder scale at the left hip next to a friction and a thermal loss elsewhere (white noise):
+    the encoder scale and a coupling error tie within 2 % of the whole log's remaining RSS (the other effects'
+    share), but not on the columns they change; all three effects are found."""
+    res = _loop(params, [{"name": "coulomb_viscous", "joint": "right_knee_pitch"},
+                         {"name": "thermal", "joint": "left_knee_pitch"},
+                         {"name": "encoder_scale", "joint": "left_hip_pitch"}], seed=5, seconds=12.0, noise="white",
+                max_rounds=None)
+    labels = sorted(i.label(res.model.data.joint_names) for i in res.model.instances)
+    assert labels == ["coulomb_viscous@right_knee_pitch", "joint_encoder_scale@left_hip_pitch",
+                      "thermal_derating@left_knee_pitch"], res.verdict.text
+    assert res.verdict.status == "done", res.verdict.text

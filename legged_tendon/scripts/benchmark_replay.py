@@ -16,7 +16,9 @@ strength 0.9, recorded on the CPU whatever ``--device``; or ``--log``) is replay
     warp_windows   the Warp backend batched over windows (``sysid.warp_replay.WindowedReplay``): the T samples
                    cut into windows of --window samples, each started --burn_in samples early, all
                    windows x candidates as envs of one chain (window + burn_in launches, graph-captured);
-                   once varying the motor strength (agree: against numpy_ref) and once the
+                   once varying the motor strength (agree: against numpy_ref; "device only": the result left
+                   on the device; "cost per candidate": the squared tau_m error per candidate reduced on the
+                   device, C numbers copied back, what a grid search needs), and once the
                    same coulomb_viscous@knee candidates as sysid_replay (agree: against one window)
     newton         whole-robot k-step multiple shooting in Newton (``sysid.NewtonBackend``): C x W
                    worlds (W windows of k samples), chain + physics
@@ -139,6 +141,9 @@ def windows_rows(spec, log, x: ChainInputs, C: int, strengths: np.ndarray, ref: 
     report(f"warp_windows (W={rep.W})", device, "motor strength", C * x.T, s, agree)
     s_dev, _ = timed(rep.run, device, args.repeats)  # without the host copy of the (T, C, D) result
     report("  device only", device, "motor strength", C * x.T, s_dev, "-")
+    rep.set_target(np.asarray(log["tau_m"], dtype=np.float64))
+    s_cost, _ = timed(rep.cost, device, args.repeats)  # the replay + its squared error per candidate, C numbers back
+    report("  cost per candidate", device, "motor strength", C * x.T, s_cost, "-")
     inst, thetas = knee_friction_candidates(log, C, np.random.default_rng(0))
     fspec = spec.with_effects([inst])
 
@@ -155,7 +160,8 @@ def windows_rows(spec, log, x: ChainInputs, C: int, strengths: np.ndarray, ref: 
     report(f"warp_windows (W={win.W})", device, "coulomb_viscous@knee", C * x.T, s_fric, agree)
     print(f"# warp_windows: {rep.W} windows x {C} candidates = {rep.W * C} envs, {rep.steps} launches per replay "
           f"(window {args.window} + burn-in {args.burn_in} samples); 'device only' and the coulomb_viscous row "
-          f"leave the result on the device; * agree against the same replay in one window")
+          f"leave the result on the device, 'cost per candidate' copies C numbers back; * agree against the same "
+          f"replay in one window")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -52,6 +52,19 @@ class ReplayInputs:
         return tuple(np.shape(self.q))
 
 
+@wp.kernel
+def _weighted_sse(rec: wp.array3d(dtype=float), meas: wp.array3d(dtype=float), weight: wp.array3d(dtype=float),
+                  burn: wp.array(dtype=int), owned: wp.array(dtype=int), C: int, out: wp.array(dtype=wp.float64)):
+    """out[c] += weight (rec - meas)^2 over the owned samples of every window; rec (steps, W*C, D), meas and
+    weight (steps, W, D) in the window's own step order."""
+    t, e, d = wp.tid()
+    w = e // C
+    k = t - burn[w]
+    if k >= 0 and k < owned[w]:
+        r = rec[t, e, d] - meas[t, w, d]
+        wp.atomic_add(out, e - w * C, wp.float64(weight[t, w, d] * r * r))
+
+
 def window_plan(T: int, window: int, burn_in: int) -> tuple[np.ndarray, np.ndarray]:
     """(first sample run, burn-in length) per window, (W,) each: window w owns samples [w*window,
     (w+1)*window) and starts at max(0, w*window - burn_in)."""
@@ -64,7 +77,8 @@ def window_plan(T: int, window: int, burn_in: int) -> tuple[np.ndarray, np.ndarr
 
 class WindowedReplay:
     """Replay ``inputs`` for C candidates with windows (see the module doc); ``__call__`` gives the applied
-    motor torque tau_m, (T, C, D) N*m.
+    motor torque tau_m, (T, C, D) N*m; ``cost`` its weighted squared error against a measured tau_m per
+    candidate, (C,), reduced on the device (for grid searches: C numbers cross to the host, not T x C x D).
 
     Args:
         spec: the actuator spec (effects included) of the model being replayed.
@@ -111,6 +125,12 @@ class WindowedReplay:
         s = np.arange(T)
         w = s // window
         self._gather = (s - self.start[w], w)
+        self._idx = idx
+        self._burn_dev = wp.array(self.burn.astype(np.int32), dtype=int, device=dev)
+        own_start = self.start + self.burn
+        self._owned = wp.array(np.minimum(window, T - own_start).astype(np.int32), dtype=int, device=dev)
+        self._target: tuple[wp.array, wp.array] | None = None
+        self._sse = wp.zeros(self.C, dtype=wp.float64, device=dev)
 
     def set_candidates(self, strength: np.ndarray | None = None, theta: np.ndarray | None = None) -> None:
         """Per-candidate parameters: motor strength (C, D) and/or effect parameters theta (C, S, P) in the
@@ -142,6 +162,31 @@ class WindowedReplay:
             wp.capture_launch(self._graph)
         else:
             self._launches()
+
+    def set_target(self, measured: np.ndarray, weight: np.ndarray | None = None) -> None:
+        """The measured tau_m (T, D) N*m and per-sample weights (T, D) 1/(N*m)^2 (default 1; 0 leaves a sample
+        out) that :meth:`cost` compares the replay with, copied to the device once."""
+        m = np.asarray(measured, dtype=np.float64)
+        if m.shape != (self.T, self.D):
+            raise ValueError(f"measured: expected shape {(self.T, self.D)}, got {m.shape}")
+        wgt = np.ones_like(m) if weight is None else np.asarray(weight, dtype=np.float64)
+        if wgt.shape != m.shape or not np.all(np.isfinite(wgt)) or np.any(wgt < 0):
+            raise ValueError(f"weight: expected finite values >= 0 of shape {m.shape}")
+        per_window = lambda a: wp.array(np.ascontiguousarray(a[self._idx], dtype=np.float32), dtype=float,
+                                        device=self.device)  # (steps, W, D)
+        self._target = (per_window(np.nan_to_num(m)), per_window(wgt))
+
+    def cost(self) -> np.ndarray:
+        """Weighted sum of squared tau_m errors per candidate, (C,) (N*m)^2 x weight, over the owned samples,
+        reduced on the device: only C numbers come back to the host (:meth:`set_target` first)."""
+        if self._target is None:
+            raise ValueError("cost: call set_target(measured, weight) first")
+        self.run()
+        self._sse.zero_()
+        meas, wgt = self._target
+        wp.launch(_weighted_sse, dim=(self.steps, self.W * self.C, self.D), device=self.device,
+                  inputs=[self._rec, meas, wgt, self._burn_dev, self._owned, self.C, self._sse])
+        return self._sse.numpy()
 
     def __call__(self) -> np.ndarray:
         """Applied motor torque, (T, C, D) N*m."""

@@ -386,6 +386,20 @@ def _variants(a: list, b: list) -> bool:
     return ja == jb and sa == sb and set(a[0].effect.channels) == set(b[0].effect.channels)
 
 
+def _equal_on_their_columns(a: tuple, b: tuple) -> bool:
+    """Two passing candidates (model, step, group) explain the columns they change equally well: their held-out
+    weighted RSS over the union of those columns differ by less than EQUAL_RSS of it plus the noise's own
+    fluctuation. (The whole-log RSS also holds what neither explains, e.g. another joint's effect, which would
+    make any two candidates look alike.)"""
+    cols = sorted({col for c in a[2] + b[2] for col in c.columns} & set(usable_columns(a[0].data)))
+    if not cols:
+        return True
+    ra, rb = (float(Objective(m.data, m.data.held, cols).rss({k: v[None] for k, v in m.outputs().items()})[0])
+              for m in (a[0], b[0]))
+    n = Objective(a[0].data, a[0].data.held, cols).size
+    return abs(ra - rb) <= EQUAL_RSS * min(ra, rb) + 3.0 * math.sqrt(2.0 * n)
+
+
 def _competing(a: list, b: list) -> bool:
     """Two candidate groups that explain the same part of the residual: they change a common (channel, column).
     Groups on disjoint columns are complementary (both may be present), never a tie."""
@@ -417,7 +431,9 @@ def run_loop(model: Model, *, strategy: str = "single", max_rounds: int | None =
     touches (``sysid.residual_analysis``): a library effect that only nibbles at a residual the library
     cannot explain is not added. Two candidates on different joints or stages that change a common output
     column and whose remaining held-out RSS differ by less than ``EQUAL_RSS`` (plus the noise's own
-    fluctuation) are ambiguous: neither is added. Equal candidates on disjoint columns are complementary:
+    fluctuation) are ambiguous: neither is added, and their output columns are set aside for the rest of the
+    loop (no candidate that changes one of them is tried again: it would only stand in for the unresolved
+    explanation); the best passing candidate on other columns is accepted instead, and the loop goes on. Equal candidates on disjoint columns are complementary:
     the best is added and the other is tested again in the next round. The result's verdict says whether
     the model is done, what is left unexplained (and what it depends on), or what was ambiguous.
 
@@ -450,6 +466,7 @@ def run_loop(model: Model, *, strategy: str = "single", max_rounds: int | None =
     ladder_data = model.data
     iterations: list[Iteration] = []
     ambiguities: list[Ambiguity] = []
+    set_aside: set = set()  # (channel, column) pairs of tied candidates: no candidate that changes one is tried again
     rounds = limit if limit is not None else SAFETY_ROUNDS
     status = "limit"
     reason = (f"reached the maximum of {limit} rounds" if limit is not None
@@ -461,7 +478,7 @@ def run_loop(model: Model, *, strategy: str = "single", max_rounds: int | None =
         iteration = Iteration(diag)
         iterations.append(iteration)
         done = it + 1
-        sig = diag.significant
+        sig = [c for c in diag.significant if not set_aside.intersection(c.columns)]
         if not sig:
             reason, status = "no significant candidate effect left", "checked"
             break
@@ -515,13 +532,20 @@ def run_loop(model: Model, *, strategy: str = "single", max_rounds: int | None =
         gain = lambda st: current.rss_held - st.rss_held
         tol = lambda st: EQUAL_RSS * min(st.rss_held, best[1].rss_held) + 3.0 * math.sqrt(2.0 * st.n_held)
         rivals = [p for p in passing[1:] if abs(p[1].rss_held - best[1].rss_held) <= tol(p[1])]
-        tie = next((p for p in rivals if not _variants(p[2], best[2]) and _competing(p[2], best[2])), None)
-        if tie is not None:
+        tie = next((p for p in rivals if not _variants(p[2], best[2]) and _competing(p[2], best[2])
+                    and _equal_on_their_columns(best, p)), None)
+        if tie is not None:  # neither is added; both are set aside, and a candidate elsewhere may still go in
             advice = (f"{best[2][0].effect.excitation} (for {best[2][0].effect.name}), and "
                       f"{tie[2][0].effect.excitation} (for {tie[2][0].effect.name})")
             ambiguities.append(Ambiguity((best[1].label, tie[1].label), (gain(best[1]), gain(tie[1])), advice))
-            reason, status = f"ambiguous: {best[1].label[2:]} or {tie[1].label[2:]}", "ambiguous"
-            break
+            say(f"  ambiguous: {best[1].label[2:]} or {tie[1].label[2:]}: both set aside")
+            tied = best[2] + tie[2]
+            set_aside |= {col for c in tied for col in c.columns}
+            rest = [p for p in passing if p is not best and p is not tie and not _competing(p[2], tied)]
+            if not rest:
+                continue
+            best = rest[0]
+            rivals = []
         variants = [p for p in rivals if _variants(p[2], best[2])]
         if variants:  # equally good variants of one explanation: the one with fewer parameters
             best = min([best] + variants, key=lambda p: (p[1].k, -margin(p[1], current)))
@@ -537,6 +561,9 @@ def run_loop(model: Model, *, strategy: str = "single", max_rounds: int | None =
             step.d_aic, step.d_bic = current.d_aic, current.d_bic
             ladder[ladder.index(current)] = step
             iteration.accepted = current = step
+    if ambiguities and status == "checked":
+        reason, status = (f"{reason}; ambiguous: " + "; ".join(f"{a.labels[0][2:]} or {a.labels[1][2:]}"
+                                                               for a in ambiguities)), "ambiguous"
     fit = None
     if model.instances:
         fit = refit(nominal, list(model.instances))
@@ -561,8 +588,8 @@ def _verdict(status: str, reason: str, ra: ResidualAnalysis, ambiguities: list[A
     if un:
         parts.append("Not identifiable (parameters of " + "; ".join(f"{a} and {b} correlate {c:+.2f}" for a, b, c in unident)
                      + "): left out of the export.")
+    parts += [a.text for a in ambiguities]
     if status == "ambiguous":
-        parts += [a.text for a in ambiguities]
         return Verdict("ambiguous", " ".join(parts), tuple(ra.findings), tuple(ambiguities), un)
     if ra.findings:
         sig = "; ".join(f.text for f in ra.findings[:3])
