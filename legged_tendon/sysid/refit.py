@@ -201,13 +201,14 @@ def _nelder_mead(prob: Problem, x0: np.ndarray, maxiter: int) -> np.ndarray:
 PROFILE_GRID = 24
 
 
-def _profile_start(prob: Problem, x0: np.ndarray) -> np.ndarray:
-    """Improve the start of non-smooth effects by a grid over their profile parameter (others fixed)."""
+def _profile_start(prob: Problem, x0: np.ndarray, skip: int = 0) -> np.ndarray:
+    """Improve the start of non-smooth effects by a grid over their profile parameter (others fixed); the
+    first ``skip`` instances keep their start."""
     x = x0.copy()
     k = 0
-    for inst in prob.free:
+    for n, inst in enumerate(prob.free):
         eff = inst.effect
-        if eff.screen == "profile":
+        if eff.screen == "profile" and n >= skip:
             i = k + eff.param_names().index(eff.profile_param)
             grid = np.linspace(prob.lo[i], prob.hi[i], PROFILE_GRID)
             X = np.repeat(x[None, :], PROFILE_GRID + 1, axis=0)
@@ -288,7 +289,8 @@ def input_noise_bias(base: Model, fitted: Sequence[EffectInstance], cols: Sequen
 
 
 def refit(base: Model, instances: Sequence[EffectInstance], *, loss: str = "soft_l1", ci: str = "hac",
-          max_nfev: int = 200, columns: Sequence[tuple[str, int]] | None = None, eiv: int = 2) -> FitResult:
+          max_nfev: int = 200, columns: Sequence[tuple[str, int]] | None = None, eiv: int = 2,
+          warm: int = 0) -> FitResult:
     """Fit the parameters of ``instances`` (jointly) on top of ``base`` on the training split.
 
     Args:
@@ -299,6 +301,9 @@ def refit(base: Model, instances: Sequence[EffectInstance], *, loss: str = "soft
         max_nfev: least-squares iteration budget.
         columns: residual columns to fit (default: every usable column).
         eiv: SIMEX replicates for the input-error bias bound (0: off).
+        warm: the first ``warm`` instances start from a fit of this log (an accepted model's): their non-smooth
+            parameters get no start grid (the derivative-free search still runs: least squares alone stalls at
+            a delay's kinks, which lie on whole samples).
     """
     if loss not in ("soft_l1", "huber", "linear", "cauchy"):
         raise ValueError(f"loss: expected soft_l1, huber, linear or cauchy, got {loss!r}")
@@ -310,7 +315,7 @@ def refit(base: Model, instances: Sequence[EffectInstance], *, loss: str = "soft
     cols = list(columns) if columns is not None else usable_columns(data)
     obj = Objective(data, data.train, cols)
     prob = Problem(base, instances, obj)
-    x_start = _profile_start(prob, np.clip(prob.x0, prob.lo, prob.hi))
+    x_start = _profile_start(prob, np.clip(prob.x0, prob.lo, prob.hi), skip=warm)
     sol = _lsq(prob, x_start, loss, max_nfev)
     x, method = sol.x, f"least_squares ({loss})"
     nonsmooth = any(inst.effect.screen == "profile" for inst in instances)

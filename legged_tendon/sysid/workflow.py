@@ -298,7 +298,7 @@ def _try_group(nominal: Model, model: Model, group: list, names: Sequence[str], 
     n0 = len(model.instances)
     grouped = grouped or every
     with np.errstate(over="ignore", invalid="ignore"):  # interval checks of tried, unidentified groups
-        fit = refit(nominal, list(model.instances) + [c.instance() for c in group], eiv=0 if grouped else 2)
+        fit = refit(nominal, list(model.instances) + [c.instance() for c in group], eiv=0 if grouped else 2, warm=n0)
         if grouped:
             drop = (lambda i: at_null(fit, i, names) or not _beyond_null(fit, i, names, len(group))) if every else (
                 lambda i: at_null(fit, i, names))
@@ -306,7 +306,7 @@ def _try_group(nominal: Model, model: Model, group: list, names: Sequence[str], 
             if not keep:
                 return None
             if len(keep) < len(group):
-                fit = refit(nominal, list(fit.instances[:n0]) + keep, eiv=0)
+                fit = refit(nominal, list(fit.instances[:n0]) + keep, eiv=0, warm=n0 + len(keep))
     return model.with_instances(fit.instances), fit
 
 
@@ -566,7 +566,7 @@ def run_loop(model: Model, *, strategy: str = "single", max_rounds: int | None =
                                                                for a in ambiguities)), "ambiguous"
     fit = None
     if model.instances:
-        fit = refit(nominal, list(model.instances))
+        fit = refit(nominal, list(model.instances), warm=len(model.instances))
         model = model.with_instances(fit.instances)
     if model.data is not ladder_data:
         _restated(ladder, Model(model.data, ()))
