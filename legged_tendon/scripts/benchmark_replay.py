@@ -4,7 +4,8 @@
     python legged_tendon/scripts/benchmark_replay.py --device cuda:0 --samples 2000 --candidates 256
 
 One simulated log (the biped's scripted crouch, ``sysid.newton.logs.record_crouch_log``, 50 Hz, motor
-strength 0.9, recorded on the CPU whatever ``--device``; or ``--log``) is replayed for C candidates by four methods, all in this run:
+strength 0.9, recorded on the CPU whatever ``--device``; or ``--log``) is replayed for C candidates by
+four methods, all in this run:
 
     numpy_ref      the actuator chain's NumPy backend (``actuator.numpy_chain.chain_step``), one
                    call per sample on (C, D) arrays (candidates as rows), measured motor positions

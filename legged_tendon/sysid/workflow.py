@@ -433,7 +433,8 @@ def run_loop(model: Model, *, strategy: str = "single", max_rounds: int | None =
     column and whose remaining held-out RSS differ by less than ``EQUAL_RSS`` (plus the noise's own
     fluctuation) are ambiguous: neither is added, and their output columns are set aside for the rest of the
     loop (no candidate that changes one of them is tried again: it would only stand in for the unresolved
-    explanation); the best passing candidate on other columns is accepted instead, and the loop goes on. Equal candidates on disjoint columns are complementary:
+    explanation); the best passing candidate on other columns is accepted instead, and the loop goes on.
+    Equal candidates on disjoint columns are complementary:
     the best is added and the other is tested again in the next round. The result's verdict says whether
     the model is done, what is left unexplained (and what it depends on), or what was ambiguous.
 
@@ -603,9 +604,9 @@ def _verdict(status: str, reason: str, ra: ResidualAnalysis, ambiguities: list[A
     parts.append("Done: no residual column depends on a tested regressor beyond "
                  f"{100 * ra.min_share:.0f} % of its held-out variance, and no library effect is significant.")
     if ra.below_resolution:
-        parts.append(f"({len(ra.below_resolution)} finding(s) smaller than the sensor's rounding noise not counted, e.g. "
-                     f"{ra.below_resolution[0].channel} of {ra.below_resolution[0].joint}: "
-                     f"{ra.below_resolution[0].amplitude:.2g} {UNITS.get(ra.below_resolution[0].channel, '')}.)")
+        low = ra.below_resolution[0]
+        parts.append(f"({len(ra.below_resolution)} finding(s) smaller than the sensor's rounding noise not counted, "
+                     f"e.g. {low.channel} of {low.joint}: {low.amplitude:.2g} {UNITS.get(low.channel, '')}.)")
     return Verdict("done", " ".join(parts), (), tuple(ambiguities), un)
 
 
