@@ -126,11 +126,6 @@ class FitResult:
         return "\n".join(lines)
 
 
-def _robust(r: np.ndarray) -> float:
-    z = (r / F_SCALE) ** 2
-    return float(F_SCALE**2 * np.sum(2.0 * (np.sqrt(1.0 + z) - 1.0)))
-
-
 def loss_cost(r: np.ndarray, loss: str) -> float:
     """The fit's cost sum C^2 rho(r^2 / C^2) of weighted residuals ``r`` (C = F_SCALE; "linear": r @ r)."""
     z = (np.asarray(r) / F_SCALE) ** 2
@@ -163,6 +158,11 @@ def loss_weights(r: np.ndarray, loss: str) -> tuple[np.ndarray, np.ndarray]:
     if loss == "cauchy":
         return r / (1.0 + z), np.maximum((1.0 - z) / (1.0 + z) ** 2, 0.0)
     raise ValueError(f"loss: unknown {loss!r}")
+
+
+def _robust(r: np.ndarray) -> float:
+    """The default fit cost (soft_l1), by which fits and derivative-free searches are compared."""
+    return loss_cost(r, "soft_l1")
 
 
 INWARD = 0.01  # start at least this far inside the bounds (normalised units: 1 % of a typical value)

@@ -165,7 +165,8 @@ class WindowedReplay:
 
     def set_target(self, measured: np.ndarray, weight: np.ndarray | None = None) -> None:
         """The measured tau_m (T, D) N*m and per-sample weights (T, D) 1/(N*m)^2 (default 1; 0 leaves a sample
-        out) that :meth:`cost` compares the replay with, copied to the device once."""
+        out, as does a non-finite measurement) that :meth:`cost` compares the replay with, copied to the device
+        once."""
         m = np.asarray(measured, dtype=np.float64)
         if m.shape != (self.T, self.D):
             raise ValueError(f"measured: expected shape {(self.T, self.D)}, got {m.shape}")
@@ -174,6 +175,7 @@ class WindowedReplay:
             raise ValueError(f"weight: expected finite values >= 0 of shape {m.shape}")
         per_window = lambda a: wp.array(np.ascontiguousarray(a[self._idx], dtype=np.float32), dtype=float,
                                         device=self.device)  # (steps, W, D)
+        wgt = np.where(np.isfinite(m), wgt, 0.0)  # a missing measurement counts nowhere
         self._target = (per_window(np.nan_to_num(m)), per_window(wgt))
 
     def cost(self) -> np.ndarray:
