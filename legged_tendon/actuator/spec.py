@@ -202,7 +202,7 @@ class ActuatorSpec:
         """Motor-side tendon compliance of the simulated encoders, rad/(N*m), shape (..., D), for tendon
         stiffness K (N/m; scalar or per env): 1/(K r^2) ("stretch"), 1/(K r^2) - 1/(K0 r^2) ("residual",
         K0 the file's), 0 ("none", direct model, joints without a tendon). The Warp backend evaluates the
-        same expression in its kernel (``warp_chain.compliance_wp``)."""
+        same expression in its kernel (``chain_kernel.compliance_wp``)."""
         elastic = self.use.elastic if elastic is None else check_choice("elastic", elastic, ELASTIC_MODES)
         Kn = np.asarray(K, dtype=np.float64)[..., None]
         r2 = np.where(self.tendon, self.r_m**2, 1.0)

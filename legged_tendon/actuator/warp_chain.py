@@ -13,8 +13,9 @@
             -> applied motor torque tau_m -> tau_j = A tau_m -> [transmission, joint
                effects] -> joint_f; joint-torque sensor tau_j_meas = tau_j + [sensor effects]
 
-The kernel is generated for the spec's effect list (``wp.static`` unrolls each stage's effect calls),
-so effects that are absent cost nothing. Every per-env parameter (K, lambda, eps, strength, the
+The kernel (``chain_kernel``) is generated for the spec's effect list and joints per leg (``wp.static``
+unrolls each stage's effect calls and the loops over a leg's joints, whose signals stay in registers), so
+effects that are absent cost nothing. Every per-env parameter (K, lambda, eps, strength, the
 effects' theta) is a device array the owner may overwrite (domain randomisation, one candidate per
 world in the workbench's Newton replay). Reference: ``numpy_chain.chain_step`` (nominal chain) and
 the effects' NumPy stages; both are built from the same ``ActuatorSpec``.
@@ -27,13 +28,12 @@ from typing import Any
 import numpy as np
 import warp as wp
 
+from legged_tendon.actuator.chain_kernel import SHAFT, chain_kernel
 from legged_tendon.actuator.effects.base import STAGES
 from legged_tendon.actuator.effects.context import ChainCtx
 from legged_tendon.actuator.modes import BOUND_MODE_IDS, CONTROL_TYPE_IDS, ELASTIC_IDS, MAPPING_IDS
 from legged_tendon.actuator.spec import ActuatorSpec
 from legged_tendon.kernels._arrays import as_warp
-from legged_tendon.kernels.error_model import error_stage
-from legged_tendon.kernels.funcs import clip_command, joint_bound, leg_row, motor_bound, soft_excess
 from legged_tendon.kernels.transmission import Transmission
 
 # per-sample buffers (N, D) the chain fills; names are the log channels' stems
@@ -44,18 +44,6 @@ BUFFERS = ("q_meas", "qd_meas", "q_target", "tau_pd", "m_pos", "m_vel", "m_targe
            "tau_m_meas", "tau_j", "tau_j_meas", "tau_m_enc")
 # "tau_m": the applied motor torque (drives the joints); "tau_m_meas": what the motor's current sensor sees (the
 # applied torque without the motor effects the current does not carry: Effect.current_sensed)
-SHAFT = "shaft"  # the layout's key for the motor effects the current does not carry (after the others)
-
-
-@wp.func
-def compliance_wp(elastic: int, stage: int, K: float, K0: float, r: float) -> float:
-    """Motor-side tendon compliance of the simulated encoders, rad/(N*m) (NumPy: ActuatorSpec.compliance)."""
-    if elastic == 0 or stage == 0:
-        return 0.0
-    c = 1.0 / (K * r * r)
-    if elastic == 2:
-        c = c - 1.0 / (K0 * r * r)
-    return c
 
 
 @wp.kernel
@@ -110,181 +98,6 @@ def _layout(spec: ActuatorSpec) -> dict[str, tuple[tuple[Any, int, int], ...]]:
     return {s: tuple(v) for s, v in out.items()}
 
 
-_KERNELS: dict[tuple, Any] = {}
-
-
-def chain_kernel(layout: dict[str, tuple[tuple[Any, int, int], ...]]):
-    """The fused chain kernel for an effect layout (cached)."""
-    keys = (*STAGES, SHAFT)
-    key = tuple((s, tuple((f.key, c, k) for f, c, k in layout.get(s, ()))) for s in keys)
-    if key in _KERNELS:
-        return _KERNELS[key]
-    fns = {s: tuple(f for f, _, _ in layout.get(s, ())) for s in keys}
-    cols = {s: tuple(c for _, c, _ in layout.get(s, ())) for s in keys}
-    slots = {s: tuple(k for _, _, k in layout.get(s, ())) for s in keys}
-    n_cmd, f_cmd, c_cmd, s_cmd = len(fns["command"]), fns["command"], cols["command"], slots["command"]
-    n_mot, f_mot, c_mot, s_mot = len(fns["motor"]), fns["motor"], cols["motor"], slots["motor"]
-    n_sh, f_sh, c_sh, s_sh = len(fns[SHAFT]), fns[SHAFT], cols[SHAFT], slots[SHAFT]
-    n_tr, f_tr, c_tr, s_tr = len(fns["transmission"]), fns["transmission"], cols["transmission"], slots["transmission"]
-    n_jt, f_jt, c_jt, s_jt = len(fns["joint"]), fns["joint"], cols["joint"], slots["joint"]
-    n_se, f_se, c_se, s_se = len(fns["sensor"]), fns["sensor"], cols["sensor"], slots["sensor"]
-    n_en, f_en, c_en, s_en = len(fns["encoder"]), fns["encoder"], cols["encoder"], slots["encoder"]
-
-    @wp.kernel
-    def actuator_chain_kernel(
-        ctx: ChainCtx, actions: wp.array2d(dtype=float), m_meas: wp.array2d(dtype=float), use_meas: int,
-        a_inv: wp.array3d(dtype=float), a_T: wp.array3d(dtype=float), a_invT: wp.array3d(dtype=float),
-        row_abs_sum: wp.array2d(dtype=float),
-        control_type: int, action_scale: wp.array(dtype=float), q_default: wp.array(dtype=float),
-        kp: wp.array(dtype=float), kd: wp.array(dtype=float), K: wp.array(dtype=float), lam: wp.array2d(dtype=float),
-        stage: wp.array(dtype=int), upstream: wp.array(dtype=int), elastic: int,
-        k: wp.array(dtype=float), p_limit: wp.array(dtype=float), peak: wp.array(dtype=float),
-        w_max: wp.array(dtype=float), eps: wp.array(dtype=float), safe_mode: int, clip_mode: int,
-        signed_delta: int, mapping: int, soft: float, strength: wp.array2d(dtype=float), apply_err: int,
-        qd_meas: wp.array2d(dtype=float), q_target: wp.array2d(dtype=float), tau_pd: wp.array2d(dtype=float),
-        m_pos: wp.array2d(dtype=float),
-        m_target: wp.array2d(dtype=float), e1: wp.array2d(dtype=float), e2: wp.array2d(dtype=float),
-        dtau_e: wp.array2d(dtype=float), dtau: wp.array2d(dtype=float), tau_cmd: wp.array2d(dtype=float),
-        tau_j_safe: wp.array2d(dtype=float), tau_j_safe_lo: wp.array2d(dtype=float), b_j_clip: wp.array2d(dtype=float),
-        b_j_clip_lo: wp.array2d(dtype=float), tau_m_bound: wp.array2d(dtype=float),
-        tau_m_bound_lo: wp.array2d(dtype=float), joint_f: wp.array2d(dtype=float), penalty: wp.array2d(dtype=float), tau_m_enc: wp.array2d(dtype=float),
-    ):
-        env, leg = wp.tid()
-        M = ctx.M
-        base = leg * M
-        # 1. encoders: motor velocity, tendon stretch of the previous torque, encoder effects; the measured
-        #    encoder error is reported against the joint encoders' reading
-        for i in range(M):
-            c = base + i
-            ctx.q_meas[env, c] = ctx.q[env, c]
-            qd_meas[env, c] = ctx.qd[env, c]
-            ctx.w_m[env, c] = leg_row(a_T, leg, i, ctx.qd, env, M)
-            ctx.enc[env, c] = compliance_wp(elastic, stage[i], K[env], ctx.K0, ctx.r_m[c]) * ctx.tau_prev[env, c]
-            tau_m_enc[env, c] = ctx.tau_prev[env, c]  # the torque this encoder reading reflects (for logs)
-        for e in range(wp.static(n_en)):
-            if wp.static(c_en[e]) // M == leg:
-                wp.static(f_en[e])(ctx, env, leg, wp.static(c_en[e]), wp.static(s_en[e]))
-        for i in range(M):
-            c = base + i
-            if use_meas != 0:
-                m_pos[env, c] = m_meas[env, c]
-            else:
-                m_pos[env, c] = leg_row(a_T, leg, i, ctx.q, env, M) + ctx.enc[env, c]
-        for i in range(M):
-            c = base + i
-            ctx.enc[env, c] = m_pos[env, c] - leg_row(a_T, leg, i, ctx.q_meas, env, M)
-            a = actions[env, c]
-            if not wp.isfinite(a):
-                a = 0.0
-            q_target[env, c] = q_default[c] + a * action_scale[c]
-        # 2. motor command
-        for i in range(M):
-            c = base + i
-            if control_type == 0:
-                m_target[env, c] = leg_row(a_T, leg, i, q_target, env, M)
-                q_hat = leg_row(a_invT, leg, i, m_pos, env, M)
-                qd_hat = leg_row(a_invT, leg, i, ctx.w_m, env, M)
-                tau_pd[env, c] = kp[c] * (q_target[env, c] - q_hat) - kd[c] * qd_hat
-            else:
-                m_target[env, c] = m_pos[env, c]
-                tau_pd[env, c] = 0.0
-        for j in range(M):
-            c = base + j
-            t = float(0.0)
-            if control_type == 0:
-                t = leg_row(a_inv, leg, j, tau_pd, env, M)
-            else:
-                a = actions[env, c]
-                if not wp.isfinite(a):
-                    a = 0.0
-                t = a * action_scale[c]
-            tau_cmd[env, c] = t
-            ctx.u[env, c] = t
-        for e in range(wp.static(n_cmd)):
-            if wp.static(c_cmd[e]) // M == leg:
-                wp.static(f_cmd[e])(ctx, env, leg, wp.static(c_cmd[e]), wp.static(s_cmd[e]))
-        # 3. error model (motor error from the previously applied torque: no algebraic loop)
-        error_stage(env, leg, M, a_invT, m_pos, m_target, ctx.q_meas, ctx.tau_prev, lam, K[env], ctx.r_m, stage,
-                    upstream, e1, e2, dtau_e, dtau)
-        # 4. joint-space bounds: intervals [lo, hi] (a non-finite qd or dtau gives [0, 0])
-        for i in range(M):
-            c = base + i
-            v = ctx.qd[env, c]
-            lo_s, hi_s = joint_bound(v, dtau[env, c], k[c], p_limit[c], peak[c], w_max[c], eps[env], safe_mode,
-                                     signed_delta)
-            tau_j_safe[env, c] = hi_s
-            tau_j_safe_lo[env, c] = lo_s
-            lo_c, hi_c = joint_bound(v, dtau[env, c], k[c], p_limit[c], peak[c], w_max[c], eps[env], clip_mode,
-                                     signed_delta)
-            b_j_clip[env, c] = hi_c
-            b_j_clip_lo[env, c] = lo_c
-        # 5. motor-space interval, penalty (unclipped command), clip (a non-finite command clips as 0), motor effects
-        pen = float(0.0)
-        for j in range(M):
-            c = base + j
-            lo_m, hi_m = motor_bound(b_j_clip_lo, b_j_clip, 0, env, leg, j, M, a_inv, ctx.A, row_abs_sum,
-                                     ctx.peak_m[c], mapping)
-            tau_m_bound[env, c] = hi_m
-            tau_m_bound_lo[env, c] = lo_m
-            pen += soft_excess(tau_cmd[env, c], lo_m, hi_m, soft)
-            ctx.u[env, c] = clip_command(ctx.u[env, c], lo_m, hi_m)
-        penalty[env, leg] = pen
-        for e in range(wp.static(n_mot)):
-            if wp.static(c_mot[e]) // M == leg:
-                wp.static(f_mot[e])(ctx, env, leg, wp.static(c_mot[e]), wp.static(s_mot[e]))
-        # 6. the torque the current sensor sees, the motor effects the current does not carry (cogging, thermal
-        #    derating), the applied motor torque (a non-finite value never reaches the joints)
-        for j in range(M):
-            c = base + j
-            att = 1.0
-            if apply_err != 0:
-                att = 1.0 - lam[env, c]
-            tm = ctx.u[env, c] * strength[env, c] * att
-            if not wp.isfinite(tm):
-                tm = 0.0
-            ctx.tau_m_meas[env, c] = tm
-            ctx.tau_m[env, c] = ctx.u[env, c]  # the command, kept here while the shaft effects act on the torque
-            ctx.u[env, c] = tm
-        for e in range(wp.static(n_sh)):
-            if wp.static(c_sh[e]) // M == leg:
-                wp.static(f_sh[e])(ctx, env, leg, wp.static(c_sh[e]), wp.static(s_sh[e]))
-        for j in range(M):
-            c = base + j
-            tm = ctx.u[env, c]
-            if not wp.isfinite(tm):
-                tm = 0.0
-            ctx.u[env, c] = ctx.tau_m[env, c]
-            ctx.tau_m[env, c] = tm
-        # 7. joint torques, transmission and joint effects, into the simulator
-        for i in range(M):
-            c = base + i
-            ctx.tau_j[env, c] = leg_row(ctx.A, leg, i, ctx.tau_m, env, M)
-        for e in range(wp.static(n_tr)):
-            if wp.static(c_tr[e]) // M == leg:
-                wp.static(f_tr[e])(ctx, env, leg, wp.static(c_tr[e]), wp.static(s_tr[e]))
-        for e in range(wp.static(n_jt)):
-            if wp.static(c_jt[e]) // M == leg:
-                wp.static(f_jt[e])(ctx, env, leg, wp.static(c_jt[e]), wp.static(s_jt[e]))
-        for i in range(M):
-            c = base + i
-            tj = ctx.tau_j[env, c]
-            if not wp.isfinite(tj):
-                tj = 0.0
-                ctx.tau_j[env, c] = 0.0
-            joint_f[env, c] = tj
-            ctx.tau_j_meas[env, c] = tj
-        # 8. joint-torque sensor
-        for e in range(wp.static(n_se)):
-            if wp.static(c_se[e]) // M == leg:
-                wp.static(f_se[e])(ctx, env, leg, wp.static(c_se[e]), wp.static(s_se[e]))
-        # 9. memory of the applied torque (encoders and error model of the next step)
-        for j in range(M):
-            ctx.tau_prev[env, base + j] = ctx.tau_m[env, base + j]
-
-    _KERNELS[key] = actuator_chain_kernel
-    return actuator_chain_kernel
-
-
 class WarpChain:
     """Device-side actuator chain of an ``ActuatorSpec`` for N envs.
 
@@ -313,7 +126,7 @@ class WarpChain:
         self.num_legs, self.M, self.D = spec.num_legs, spec.M, spec.D
         self.device = dev = wp.get_device(device)
         self.transmission = Transmission(spec.A, spec.num_legs, dev)
-        self._kernel = chain_kernel(_layout(spec))
+        self._kernel = chain_kernel(_layout(spec), spec.M)
         n, d = self.num_envs, self.D
         f32 = lambda x: wp.array(np.ascontiguousarray(x, dtype=np.float32), dtype=float, device=dev)
         i32 = lambda x: wp.array(np.ascontiguousarray(x, dtype=np.int32), dtype=int, device=dev)

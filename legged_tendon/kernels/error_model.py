@@ -7,49 +7,31 @@ from typing import Any
 import warp as wp
 
 from legged_tendon.kernels._arrays import as_warp, out_or_new
-from legged_tendon.kernels.funcs import leg_row
+from legged_tendon.kernels.leg import leg_funcs
 from legged_tendon.kernels.transmission import Transmission
 
 
-@wp.func
-def error_stage(env: int, leg: int, M: int, a_invT: wp.array3d(dtype=float),
-                m_c: wp.array2d(dtype=float), m_t: wp.array2d(dtype=float), j_c: wp.array2d(dtype=float),
-                tau_m: wp.array2d(dtype=float), lam: wp.array2d(dtype=float), K: float,
-                r_m: wp.array(dtype=float), stage: wp.array(dtype=int), upstream: wp.array(dtype=int),
-                e1: wp.array2d(dtype=float), e2: wp.array2d(dtype=float), dtau_e: wp.array2d(dtype=float),
-                dtau: wp.array2d(dtype=float)):
-    """Fill e1, e2, dtau_e, dtau for one (env, leg); upstream joints must precede cascaded ones."""
-    for i in range(M):
-        c = leg * M + i
-        qc = leg_row(a_invT, leg, i, m_c, env, M)
-        qt = leg_row(a_invT, leg, i, m_t, env, M)
-        s = stage[i]
-        ei = float(0.0)
-        de = float(0.0)
-        if s >= 1:
-            ei = qc - j_c[env, c]
-            de = K * ei * r_m[i] * r_m[i]
-        if s == 2:
-            u = upstream[i]
-            eu = e1[env, leg * M + u]
-            ei = ei + eu
-            de = K * (eu * r_m[u] * r_m[u] + ei * r_m[i] * r_m[i])
-        e1[env, c] = ei
-        e2[env, c] = qt - qc
-        dtau_e[env, c] = de
-        dtau[env, c] = de + lam[env, c] * tau_m[env, c]
+_KERNELS: dict[int, Any] = {}
 
 
-@wp.kernel
-def error_terms_kernel(a_invT: wp.array3d(dtype=float), m_c: wp.array2d(dtype=float),
-                       m_t: wp.array2d(dtype=float), j_c: wp.array2d(dtype=float),
-                       tau_m: wp.array2d(dtype=float), lam: wp.array2d(dtype=float), K: wp.array(dtype=float),
-                       r_m: wp.array(dtype=float), stage: wp.array(dtype=int), upstream: wp.array(dtype=int),
-                       M: int, e1: wp.array2d(dtype=float), e2: wp.array2d(dtype=float),
-                       dtau_e: wp.array2d(dtype=float), dtau: wp.array2d(dtype=float)):
-    env, leg = wp.tid()
-    error_stage(env, leg, M, a_invT, m_c, m_t, j_c, tau_m, lam, K[env], r_m, stage, upstream,
-                e1, e2, dtau_e, dtau)
+def error_terms_kernel(M: int) -> Any:
+    """The error-model kernel for M joints per leg (cached): one thread per (env, leg), ``leg.error_leg``."""
+    if M not in _KERNELS:
+        lf = leg_funcs(M)
+
+        @wp.kernel(enable_backward=False, module="unique")
+        def kernel(a_invT: wp.array3d(dtype=float), m_c: wp.array2d(dtype=float), m_t: wp.array2d(dtype=float),
+                   j_c: wp.array2d(dtype=float), tau_m: wp.array2d(dtype=float), lam: wp.array2d(dtype=float),
+                   K: wp.array(dtype=float), r_m: wp.array(dtype=float), stage: wp.array(dtype=int),
+                   upstream: wp.array(dtype=int), e1: wp.array2d(dtype=float), e2: wp.array2d(dtype=float),
+                   dtau_e: wp.array2d(dtype=float), dtau: wp.array2d(dtype=float)):
+            env, leg = wp.tid()
+            b = leg * wp.static(M)
+            lf.error_leg(env, leg, a_invT, lf.get(m_c, env, b), lf.get(m_t, env, b), lf.get(j_c, env, b),
+                         lf.get(tau_m, env, b), lam, K[env], r_m, stage, upstream, e1, e2, dtau_e, dtau)
+
+        _KERNELS[M] = kernel
+    return _KERNELS[M]
 
 
 class ErrorModel:
@@ -87,8 +69,8 @@ class ErrorModel:
         Ka = as_warp(K, "K", (n,), device=dev)
         out = out or {}
         res = {k: out_or_new(out.get(k), k, (n, d), dev) for k in ("e1", "e2", "dtau_e", "dtau")}
-        wp.launch(error_terms_kernel, dim=(n, tr.num_legs),
+        wp.launch(error_terms_kernel(tr.M), dim=(n, tr.num_legs),
                   inputs=[tr.A_invT, ins[0], ins[1], jc, ins[2], ins[3], Ka, self.r_m, self.stage,
-                          self.upstream, tr.M],
+                          self.upstream],
                   outputs=[res["e1"], res["e2"], res["dtau_e"], res["dtau"]], device=dev)
         return res

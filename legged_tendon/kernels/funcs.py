@@ -101,40 +101,6 @@ def lower_end(lo: wp.array2d(dtype=float), hi: wp.array2d(dtype=float), env: int
 
 
 @wp.func
-def motor_bound(lo_j: wp.array2d(dtype=float), hi_j: wp.array2d(dtype=float), symmetric: int, env: int, leg: int,
-                j: int, M: int, a_inv: wp.array3d(dtype=float), a: wp.array3d(dtype=float),
-                row_abs_sum: wp.array2d(dtype=float), peak_m: float, mapping: int):
-    """Motor-space interval (lo, hi) of motor j from the joint box [lo_j, hi_j] (N*m; symmetric != 0: the box
-    [-hi_j, hi_j], lo_j not read), capped at +-peak_m.
-
-    abs: the bounding box of the pre-image A^-1(box): hi = sum_i max(Ainv_ji hi_i, Ainv_ji lo_i),
-    lo = sum_i min(...). inscribed: centre A^-1 c (c the joint box's centre), half-width
-    min over joints i driven by motor j of h_i / sum_j' |A_ij'| (h the joint box's half-width).
-    """
-    lo = float(0.0)
-    hi = float(0.0)
-    if mapping == MAP_ABS:
-        for i in range(M):
-            l, h = ordered(lower_end(lo_j, hi_j, env, leg * M + i, symmetric), hi_j[env, leg * M + i])
-            w = a_inv[leg, j, i]
-            x = w * h
-            y = w * l
-            hi += wp.max(x, y)
-            lo += wp.min(x, y)
-    else:
-        c = float(0.0)
-        half = float(1.0e30)
-        for i in range(M):
-            l, h = ordered(lower_end(lo_j, hi_j, env, leg * M + i, symmetric), hi_j[env, leg * M + i])
-            c += a_inv[leg, j, i] * (0.5 * (h + l))
-            if a[leg, i, j] != 0.0:
-                half = wp.min(half, (0.5 * (h - l)) / row_abs_sum[leg, i])
-        lo = c - half
-        hi = c + half
-    return wp.clamp(lo, -peak_m, peak_m), wp.clamp(hi, -peak_m, peak_m)
-
-
-@wp.func
 def clip_command(t: float, lo: float, hi: float) -> float:
     """t clipped into [lo, hi]; a non-finite t clips as 0 (into [lo, hi])."""
     return wp.clamp(finite_or_zero(t), lo, hi)

@@ -18,7 +18,8 @@ import warp as wp
 
 from legged_tendon.actuator.modes import BOUND_MODE_IDS, MAPPING_IDS
 from legged_tendon.kernels._arrays import as_warp, out_or_new
-from legged_tendon.kernels.funcs import clip_command, joint_bound, lower_end, motor_bound, ordered, soft_excess
+from legged_tendon.kernels.funcs import clip_command, joint_bound, lower_end, ordered, soft_excess
+from legged_tendon.kernels.leg import leg_funcs
 from legged_tendon.kernels.transmission import Transmission
 
 
@@ -33,17 +34,35 @@ def joint_bound_kernel(qd: wp.array2d(dtype=float), dtau: wp.array2d(dtype=float
     out[env, c] = hi
 
 
-@wp.kernel
-def motor_bound_kernel(b_j_lo: wp.array2d(dtype=float), b_j: wp.array2d(dtype=float), symmetric: int,
-                       a_inv: wp.array3d(dtype=float), a: wp.array3d(dtype=float), row_abs_sum: wp.array2d(dtype=float),
-                       peak_m: wp.array(dtype=float), M: int, mapping: int, out_lo: wp.array2d(dtype=float),
-                       out: wp.array2d(dtype=float)):
-    env, leg = wp.tid()
-    for j in range(M):
-        lo, hi = motor_bound(b_j_lo, b_j, symmetric, env, leg, j, M, a_inv, a, row_abs_sum, peak_m[leg * M + j],
-                             mapping)
-        out_lo[env, leg * M + j] = lo
-        out[env, leg * M + j] = hi
+_MOTOR_KERNELS: dict[int, Any] = {}
+
+
+def motor_bound_kernel(M: int) -> Any:
+    """The motor-space interval kernel for M joints per leg (cached): one thread per (env, leg),
+    ``leg.motor_box`` on the joint box with non-finite ends taken as 0 and an inverted one collapsed."""
+    if M not in _MOTOR_KERNELS:
+        lf = leg_funcs(M)
+
+        @wp.kernel(enable_backward=False, module="unique")
+        def kernel(b_j_lo: wp.array2d(dtype=float), b_j: wp.array2d(dtype=float), symmetric: int,
+                   a_inv: wp.array3d(dtype=float), a: wp.array3d(dtype=float), row_abs_sum: wp.array2d(dtype=float),
+                   peak_m: wp.array(dtype=float), mapping: int, out_lo: wp.array2d(dtype=float),
+                   out: wp.array2d(dtype=float)):
+            env, leg = wp.tid()
+            base = leg * wp.static(M)
+            lo_j = lf.vec()
+            hi_j = lf.vec()
+            for i in range(wp.static(M)):
+                lo, hi = ordered(lower_end(b_j_lo, b_j, env, base + i, symmetric), b_j[env, base + i])
+                lo_j[i] = lo
+                hi_j[i] = hi
+            for j in range(wp.static(M)):
+                lo, hi = lf.motor_box(lo_j, hi_j, leg, j, a_inv, a, row_abs_sum, peak_m[base + j], mapping)
+                out_lo[env, base + j] = lo
+                out[env, base + j] = hi
+
+        _MOTOR_KERNELS[M] = kernel
+    return _MOTOR_KERNELS[M]
 
 
 @wp.kernel
@@ -127,8 +146,8 @@ def motor_torque_bound(b_j: Any, transmission: Transmission, peak_m: Any, mappin
     res = out_or_new(out, "out", (n, tr.dofs), tr.device)
     res_lo = out_or_new(out_lo, "out_lo", (n, tr.dofs), tr.device)
     lo_in = bj if b_j_lo is None else as_warp(b_j_lo, "b_j_lo", (n, tr.dofs), device=tr.device)
-    wp.launch(motor_bound_kernel, dim=(n, tr.num_legs),
-              inputs=[lo_in, bj, int(b_j_lo is None), tr.A_inv, tr.A, tr.row_abs_sum, pk, tr.M, MAPPING_IDS[mapping]],
+    wp.launch(motor_bound_kernel(tr.M), dim=(n, tr.num_legs),
+              inputs=[lo_in, bj, int(b_j_lo is None), tr.A_inv, tr.A, tr.row_abs_sum, pk, MAPPING_IDS[mapping]],
               outputs=[res_lo, res], device=tr.device)
     return res_lo, res
 

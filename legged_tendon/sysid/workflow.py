@@ -386,6 +386,12 @@ def _variants(a: list, b: list) -> bool:
     return ja == jb and sa == sb and set(a[0].effect.channels) == set(b[0].effect.channels)
 
 
+def _tied(x: float, y: float, n: int) -> bool:
+    """Two held-out weighted RSS values over n samples that differ by less than EQUAL_RSS of the smaller plus
+    three standard deviations of a chi-square's fluctuation (sqrt(2 n)): equally good fits."""
+    return abs(x - y) <= EQUAL_RSS * min(x, y) + 3.0 * math.sqrt(2.0 * n)
+
+
 def _equal_on_their_columns(a: tuple, b: tuple) -> bool:
     """Two passing candidates (model, step, group) explain the columns they change equally well: their held-out
     weighted RSS over the union of those columns differ by less than EQUAL_RSS of it plus the noise's own
@@ -396,8 +402,7 @@ def _equal_on_their_columns(a: tuple, b: tuple) -> bool:
         return True
     ra, rb = (float(Objective(m.data, m.data.held, cols).rss({k: v[None] for k, v in m.outputs().items()})[0])
               for m in (a[0], b[0]))
-    n = Objective(a[0].data, a[0].data.held, cols).size
-    return abs(ra - rb) <= EQUAL_RSS * min(ra, rb) + 3.0 * math.sqrt(2.0 * n)
+    return _tied(ra, rb, Objective(a[0].data, a[0].data.held, cols).size)
 
 
 def _competing(a: list, b: list) -> bool:
@@ -531,8 +536,7 @@ def run_loop(model: Model, *, strategy: str = "single", max_rounds: int | None =
         passing.sort(key=lambda p: -margin(p[1], current))
         best = passing[0]
         gain = lambda st: current.rss_held - st.rss_held
-        tol = lambda st: EQUAL_RSS * min(st.rss_held, best[1].rss_held) + 3.0 * math.sqrt(2.0 * st.n_held)
-        rivals = [p for p in passing[1:] if abs(p[1].rss_held - best[1].rss_held) <= tol(p[1])]
+        rivals = [p for p in passing[1:] if _tied(p[1].rss_held, best[1].rss_held, p[1].n_held)]
         tie = next((p for p in rivals if not _variants(p[2], best[2]) and _competing(p[2], best[2])
                     and _equal_on_their_columns(best, p)), None)
         if tie is not None:  # neither is added; both are set aside, and a candidate elsewhere may still go in
