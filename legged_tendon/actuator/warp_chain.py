@@ -36,6 +36,8 @@ from legged_tendon.actuator.spec import ActuatorSpec
 from legged_tendon.kernels._arrays import as_warp
 from legged_tendon.kernels.transmission import Transmission
 
+wp.set_module_options({"enable_backward": False})  # no gradients are taken through these kernels
+
 # per-sample buffers (N, D) the chain fills; names are the log channels' stems
 # (bounds are intervals: tau_j_safe, b_j_clip, tau_m_bound the upper ends, *_lo the signed lower ends; = -upper in
 # the symmetric bound modes)

@@ -22,6 +22,8 @@ from legged_tendon.kernels.funcs import clip_command, joint_bound, lower_end, or
 from legged_tendon.kernels.leg import leg_funcs
 from legged_tendon.kernels.transmission import Transmission
 
+wp.set_module_options({"enable_backward": False})  # no gradients are taken through these kernels
+
 
 @wp.kernel
 def joint_bound_kernel(qd: wp.array2d(dtype=float), dtau: wp.array2d(dtype=float), k: wp.array(dtype=float),

@@ -16,6 +16,8 @@ from legged_tendon.kernels._arrays import as_warp, out_or_new
 from legged_tendon.kernels.funcs import leg_row
 from legged_tendon.kernels.transmission_ref import check_invertible, leg_stack
 
+wp.set_module_options({"enable_backward": False})  # no gradients are taken through these kernels
+
 
 @wp.kernel
 def leg_matvec_kernel(mat: wp.array3d(dtype=float), x: wp.array2d(dtype=float), M: int,

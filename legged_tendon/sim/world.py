@@ -19,6 +19,8 @@ from typing import Any
 import numpy as np
 import warp as wp
 
+wp.set_module_options({"enable_backward": False})  # no gradients are taken through these kernels
+
 SOLVERS = ("mujoco", "featherstone", "xpbd")
 
 
