@@ -67,6 +67,16 @@ def _weighted_sse(rec: wp.array3d(dtype=float), meas: wp.array3d(dtype=float), w
         wp.atomic_add(out, e - w * C, wp.float64(weight[t, w, d] * r * r))
 
 
+@wp.kernel
+def _gather_owned(rec: wp.array3d(dtype=float), start: wp.array(dtype=int), window: int, C: int,
+                  out: wp.array3d(dtype=wp.float64)):
+    """out[s, c] = rec[s - start[w], w*C + c] for sample s of window w = s // window: the owned samples in log
+    order, (T, C, D) float64."""
+    s, c, d = wp.tid()
+    w = s // window
+    out[s, c, d] = wp.float64(rec[s - start[w], w * C + c, d])
+
+
 def window_plan(T: int, window: int, burn_in: int) -> tuple[np.ndarray, np.ndarray]:
     """(first sample run, burn-in length) per window, (W,) each: window w owns samples [w*window,
     (w+1)*window) and starts at max(0, w*window - burn_in)."""
@@ -123,10 +133,9 @@ class WindowedReplay:
         self._jf = wp.zeros((self.W * self.C, D), dtype=float, device=dev)
         self._graph = None
         self._use_graph = bool(graph)
-        # host gather of the owned samples: out[s, c] = rec[s - start_w, w*C + c] for s in window w
-        s = np.arange(T)
-        w = s // window
-        self._gather = (s - self.start[w], w)
+        self._window = int(window)
+        self._start_dev = wp.array(self.start.astype(np.int32), dtype=int, device=dev)
+        self._out: wp.array | None = None  # (T, C, D) float64, allocated by the first __call__
         self._idx = idx
         self._burn_dev = wp.array(self.burn.astype(np.int32), dtype=int, device=dev)
         own_start = self.start + self.burn
@@ -193,8 +202,11 @@ class WindowedReplay:
         return self._sse.numpy()
 
     def __call__(self) -> np.ndarray:
-        """Applied motor torque, (T, C, D) N*m."""
+        """Applied motor torque, (T, C, D) N*m (the owned samples gathered in log order on the device, one copy
+        to the host)."""
         self.run()
-        rec = self._rec.numpy().reshape(self.steps, self.W, self.C, self.D)
-        row, w = self._gather
-        return rec[row, w].astype(np.float64)
+        if self._out is None:
+            self._out = wp.zeros((self.T, self.C, self.D), dtype=wp.float64, device=self.device)
+        wp.launch(_gather_owned, dim=(self.T, self.C, self.D), device=self.device,
+                  inputs=[self._rec, self._start_dev, self._window, self.C, self._out])
+        return self._out.numpy()
