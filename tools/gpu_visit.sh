@@ -18,7 +18,8 @@
 #   ttj_train the same training alone; it then starts ttj_eval (the untimed evaluation) in the background,
 #             beside the next phase
 #   exp       experiments: 3 tasks x 5 seeds, 4096 envs, close the loop unless EXP_CL=0 (EXP_ARGS adds/overrides arguments)
-# Variables: ROOT (default /root/lt), BENCH_ARGS (e.g. --no_graph), TTJ_S, EXP_ITERS, EXP_JOBS, EXP_CL_ITERS,
+# Variables: ROOT (default /root/lt), BENCH_ARGS (e.g. --no_graph), REPLAY_ARGS (e.g. --log FILE: replay a log
+#   recorded beforehand instead of recording one there), TTJ_S, EXP_ITERS, EXP_JOBS, EXP_CL_ITERS,
 #   BENCH_SKIP (stages of benchmark_env to leave out: check eager ppo effects), REPLAY_DEFAULT=0 (bench: only
 #   the 2000 x 256 replay), BENCH_KERNELS=0 (bench: no kernel table), EXP_CL=0 (no close loop),
 #   EXP_PARTS (a folder of finished units' parts from an earlier visit's exp.tgz: exp resumes from them).
@@ -79,7 +80,7 @@ p_bench() {
 }
 p_replay() {
   timeout ${REPLAY_S:-240} python legged_tendon/scripts/benchmark_replay.py --device cuda:0 --samples 2000 \
-    --candidates 256 --skip newton; echo "replay (2000 x 256) rc=$?"
+    --candidates 256 --skip newton ${REPLAY_ARGS:-}; echo "replay (2000 x 256) rc=$?"
 }
 p_ttj() {
   python legged_tendon/scripts/benchmark_time_to_jump.py --device cuda:0 --num_envs 4096 --max_time_s ${TTJ_S:-100} \
