@@ -34,7 +34,7 @@ def _without(log: Log, *names: str) -> Log:
 
 @pytest.mark.parametrize("mutate, msg", [
     (lambda lg: _without(lg, "tau_cmd"), "missing required channel 'tau_cmd'"),
-    (lambda lg: _without(lg, "m_pos"), "missing required channel 'm_pos'"),
+    (lambda lg: _without(lg, "q", "m_pos"), "needs the joint angles 'q' or the motor angles 'm_pos'"),
     (lambda lg: _without(lg, "tau_m", "tau_j"), "needs a measured torque"),
     (lambda lg: lg.slice(0.0, 0.05), "too few"),
     (lambda lg: lg.slice(0.0, 0.3), "too short for a training and a held-out split"),
@@ -72,8 +72,11 @@ def test_corrupt_and_unsupported_files(tmp_path):
 
 
 def test_csv_without_a_required_channel_is_rejected(params, log, tmp_path):
-    p = write_log(_without(log, "qd"), tmp_path / "log.csv")
-    with pytest.raises(LogError, match="missing required channel 'qd'"):
+    p = write_log(_without(log, "tau_cmd"), tmp_path / "log.csv")
+    with pytest.raises(LogError, match="missing required channel 'tau_cmd'"):
+        read_replay_log(p)
+    p = write_log(_without(log, "q", "m_pos"), tmp_path / "no_angles.csv")
+    with pytest.raises(LogError, match="needs the joint angles 'q' or the motor angles 'm_pos'"):
         read_replay_log(p)
 
 

@@ -297,6 +297,9 @@ def test_bad_input_raises_one_line_errors(log, backend):
     with pytest.raises(LogError, match="base_pos") as e:
         backend.run(Log(chans, log.meta))
     assert "\n" not in str(e.value)
+    motors_only = {k: v for k, v in log.channels.items() if k not in ("q", "qd")}  # no joint state: named with
+    with pytest.raises(LogError, match=r"needs 'q', 'qd' .*log has: .*tau_cmd"):  # what the log does have
+        backend.run(Log(motors_only, log.meta))
     for bad_k in (0, -3, 2.5):
         with pytest.raises(ValueError, match="k: expected an integer >= 1"):
             ShootingConfig(k=bad_k)

@@ -459,6 +459,12 @@ MUTATIONS: list[Mutation] = [
     m("torque_sign_flip_not_warned", "workbench", "legged_tendon/sysid/log_checks.py",
       "flipped = [(j, v) for j, v in slopes if v < -0.5]", "flipped = [(j, v) for j, v in slopes if v < -5.0]",
       "tests/test_log_warnings.py::test_a_flipped_torque_sign_is_named"),
+    m("motor_only_q_through_the_forward_map", "workbench", "legged_tendon/sysid/one_side.py",
+      'fill["q"] = motor_to_joint_pos(log["m_pos"], A, num_legs)', 'fill["q"] = joint_to_motor_pos(log["m_pos"], A, num_legs)',
+      "tests/test_one_side.py::test_motor_only_log_gets_q_and_qd_through_the_transmission"),
+    m("enc_err_compared_on_a_derived_side", "workbench", "legged_tendon/sysid/data.py",
+      'and not derived & {"q", "m_pos"} else []', "else []",
+      "tests/test_one_side.py::test_one_side_replay_drops_enc_err_and_warns"),
 ]
 
 

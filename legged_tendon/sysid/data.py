@@ -22,6 +22,9 @@
   ``measurements.gaps``) the samples from half the velocity filter's window before it to ``gap_settle_s``
   after it are not valid: the replay runs across the gap as if it were contiguous, so the chain's memory and
   the velocity filter need that long to be right again. ``ReplayData.warnings`` says how many were left out.
+* **One side of the transmission.** A log with only motor encoders (or only joint encoders) gets the other
+  side through the rigid transmission, and a missing qd by differentiation (``sysid.one_side``, with a
+  warning); enc_err is then not compared.
 * **Unit plausibility.** A joint or motor angle that looks like degrees, or a torque off by a gear
   ratio, gives a warning in ``ReplayData.warnings`` (the command line prints them).
 """
@@ -50,10 +53,12 @@ from legged_tendon.measurements.gaps import describe_gaps, gap_starts
 from legged_tendon.measurements.joint_order import to_robot_order
 from legged_tendon.sysid.log_checks import dead_channel, dead_columns, flipped_columns, unit_warnings
 from legged_tendon.sysid.metrics import robust_sigma
+from legged_tendon.sysid.one_side import complete_sides, require_one_side
 from legged_tendon.sysid.phases import phase_labels
 from legged_tendon.sysid.resolution import output_resolution
 
-REQUIRED = ("q", "qd", "m_pos", "tau_cmd")
+REQUIRED = ("q", "qd", "m_pos", "tau_cmd")  # what the replay computes with (q / qd / m_pos filled when missing)
+LOGGED = ("tau_cmd",)  # what a log must hold, plus q or m_pos (sysid.one_side)
 SG_ORDER = 3  # polynomial order of the offline Savitzky-Golay state estimate
 VELOCITY = ("logged", "offline")
 
@@ -225,11 +230,17 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
     # repeats left out, encoder wraps unwrapped, spikes and NaN/inf samples interpolated (left out of the fit below)
     cleaned = clean_log(log, src)
     log, raw_log, dropped, repeats = cleaned.log, cleaned.unfilled, cleaned.dropped, cleaned.repeats
-    validate_log(log, required=list(REQUIRED), source=src)
+    validate_log(log, required=list(LOGGED), source=src)
+    require_one_side(log, src)
     names = robot_joint_names(params)
     log, note = (to_robot_order(log, names, params.joints_per_leg, source=src) if names else (log, None))  # by name
+    if log.num_joints % params.joints_per_leg == 0:  # else the error below names the misfit
+        log, side_notes, derived = complete_sides(log, params.torque_map(), log.num_joints // params.joints_per_leg, src)
+        validate_log(log, required=list(REQUIRED), source=src)
+    else:
+        side_notes, derived = (), frozenset()
     outs = [c for c in config.channels if c in ("tau_m", "tau_j") and c in log and not dead_channel(log, c)] + (
-        ["enc_err"] if "enc_err" in config.channels else [])
+        ["enc_err"] if "enc_err" in config.channels and not derived & {"q", "m_pos"} else [])
     if not any(c in log and not dead_channel(log, c) for c in ("tau_m", "tau_j")):
         raise LogError(f"{src}: the replay needs a measured torque: channel 'tau_m' (current sensing) or 'tau_j' "
                        "(joint torque) is missing" + (" or holds one value for the whole log" if any(
@@ -253,7 +264,7 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
             config = replace(config, velocity="logged")
     elif config.velocity is None:
         config = replace(config, velocity="offline")
-    warnings = ([note] if note else []) + list(cleaned.notes) + ([f"{src}: {repeats} repeated sample(s) (the time and every value of the "
+    warnings = ([note] if note else []) + list(side_notes) + list(cleaned.notes) + ([f"{src}: {repeats} repeated sample(s) (the time and every value of the "
                                             "sample before) left out"] if repeats else [])
     warnings += unit_warnings(log, params, raw, src)
     if "tau_j" not in log:

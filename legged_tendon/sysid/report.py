@@ -29,9 +29,10 @@ from legged_tendon.measurements.concat import concat_logs
 from legged_tendon.measurements.validate import drop_unknown_channels
 from legged_tendon.sysid import plots
 from legged_tendon.sysid.compare import CompareResult
-from legged_tendon.sysid.data import REQUIRED, ReplayConfig
+from legged_tendon.sysid.data import LOGGED, ReplayConfig
 from legged_tendon.sysid.diagnose import NOT_SIGNIFICANT, Diagnosis, candidate_cells
 from legged_tendon.sysid.export import dr_ranges, export_params, report_id, write_dr_ranges
+from legged_tendon.sysid.one_side import require_one_side
 from legged_tendon.sysid.replay import ActuatorBackend
 from legged_tendon.sysid.workflow import LoopResult, run_loop, trusted_instances
 from legged_tendon.utils.provenance import provenance
@@ -145,7 +146,8 @@ def _read_one(path: str | Path, topic_map: str | Path | None, start: float | Non
     log = select_window(log, start, end, str(path))
     # NaN/inf samples (dropouts), repeated samples (a logger that wrote one twice), spikes and wrapped
     # encoders are allowed: the replay makes them good and leaves them out (measurements.clean, sysid.data.prepare)
-    validate_log(clean_log(log, str(path)).log, required=list(REQUIRED), source=str(path))
+    validate_log(clean_log(log, str(path)).log, required=list(LOGGED), source=str(path))
+    require_one_side(log, str(path))
     return log
 
 
@@ -292,7 +294,7 @@ def run_report(log_path: str | Path | Sequence[str | Path], robot: str, out_dir:
     say("writing index.html")
     index = out / "index.html"
     index.write_text(_html(log_path, log, robot, params, loop, rid, figs, out, params_out, dr_out, estimates, config,
-                           trust_notes))
+                           trust_notes, model.data.warnings))
     secs = time.perf_counter() - t_start
     say(f"done: {index}")
     return ReportResult(index, loop, params_out, dr_out, figs, secs)
@@ -307,7 +309,8 @@ def _busy_window(pred, ch: str, j: int, dt: float, span: float) -> float:
 
 
 def _html(log_path, log: Log, robot: str, params: ActuatorParams, loop: LoopResult, rid: str, figs, out: Path,
-          params_out, dr_out, estimates, config: ReplayConfig, trust_notes: list[str] = ()) -> str:
+          params_out, dr_out, estimates, config: ReplayConfig, trust_notes: list[str] = (),
+          data_notes: Sequence[str] = ()) -> str:
     e = html.escape
     s = [(f"<!doctype html><html><head><meta charset='utf-8'><title>legged_tendon workbench report {rid}</title>"
           f"<style>{CSS}</style></head><body>")]
@@ -325,6 +328,8 @@ def _html(log_path, log: Log, robot: str, params: ActuatorParams, loop: LoopResu
     links = [f"<a href='{e(p.name)}'>{e(p.name)}</a>" for p in (params_out, dr_out) if p is not None]
     if links:
         s.append("<p>Exported: " + ", ".join(links) + (f". {e('; '.join(trust_notes))}." if trust_notes else "") + "</p>")
+    if data_notes:  # what the replay did to the log (filled samples, a derived transmission side, units)
+        s.append("<h2>Notes on the log</h2><ul>" + "".join(f"<li>{e(n)}</li>" for n in data_notes) + "</ul>")
     if loop.analysis is not None and loop.analysis.findings:
         s.append("<h3>What the residuals still depend on</h3><ul>"
                  + "".join(f"<li>{e(f.text)}</li>" for f in loop.analysis.findings[:8]) + "</ul>")

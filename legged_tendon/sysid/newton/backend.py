@@ -218,6 +218,10 @@ class NewtonBackend:
         ctype = cfg.control_type or setup.spec.use.control_type
         cmd_name = COMMAND[ctype]
         needed = list(STATE_CHANNELS) + [cmd_name]
+        missing = [c for c in needed if c not in log]
+        if missing:  # named against the whole log (the subset below would hide what it does have)
+            raise LogError(f"{src}: the Newton replay needs {', '.join(repr(c) for c in missing)} (the whole robot's "
+                           f"state at every sample; log has: {', '.join(log.channels)})")
         # NaN/inf samples (dropouts) are filled; a window's predictions across one are dropped below
         cleaned = clean_log(log.subset([c for c in needed + ["tau_m", "contact"] if c in log]), src)
         log, dropped = cleaned.log, cleaned.dropped  # spikes count as dropouts
