@@ -54,6 +54,23 @@ def test_typos_partial_legs_and_foreign_names():
         to_robot_order(foreign, ROBOT, 2, strict=True)
 
 
+def test_columns_of_joints_the_robot_does_not_model_are_left_out():
+    """A waist or arm joint logged beside whole legs: its columns are dropped with a note, the rest by name."""
+    lg = _log(["waist", "r_b", "l_a", "arm", "r_a", "l_b"], extra_width=6)
+    out, note = to_robot_order(lg, ROBOT, 2, "run.csv")
+    assert out.joint_names == list(ROBOT) and "left out 2 joint column(s)" in note and "waist, arm" in note
+    # by hand: l_a was log column 2, l_b 5, r_a 4, r_b 1
+    assert out["q"][0].tolist() == [2.0, 5.0, 4.0, 1.0] and out["x_gain"][0].tolist() == [2.0, 5.0, 4.0, 1.0]
+    one_leg, _ = to_robot_order(_log(["waist", "r_b", "r_a"]), ROBOT, 2)
+    assert one_leg.joint_names == ["r_a", "r_b"] and one_leg["q"][0].tolist() == [2.0, 1.0]
+    ns, note2 = to_robot_order(_log(["rb/waist", "rb/l_a", "rb/l_b"]), ROBOT, 2)
+    assert ns.joint_names == ["l_a", "l_b"] and "ending" in note2 and "rb/waist" in note2
+    with pytest.raises(LogError, match=r"\['waist'\] are not joints of the robot"):  # the robot's: no whole leg
+        to_robot_order(_log(["waist", "l_a", "l_b", "r_a"]), ROBOT, 2)
+    with pytest.raises(LogError, match="not joints of the robot"):
+        to_robot_order(lg, ROBOT, 2, strict=True)
+
+
 def test_a_namespace_in_front_of_the_names_is_matched_by_the_ending():
     lg = _log(["robot/r_b", "robot/l_a", "robot/r_a", "robot/l_b"])
     out, note = to_robot_order(lg, ROBOT, 2, "run.csv")

@@ -42,6 +42,31 @@ def test_torque_in_another_unit_is_one_line_for_all_joints(log, params):
     assert "tau_m of every joint is" in w and "another unit" in w
 
 
+@pytest.mark.parametrize("kt", [0.1, 0.5, 3.0])
+def test_a_current_in_amps_is_named(log, params, kt):
+    """tau_m logged as the motor current in A: tau_m / k_t, a factor of 1/k_t on every motor."""
+    (w,) = _warnings(log, params, tau_m=log["tau_m"] / kt)
+    assert "tau_m of every joint is" in w and "A of current" in w
+
+
+def test_a_joint_side_motor_torque_names_the_gear_ratio(log, params):
+    j = log.joint_names.index("right_knee_pitch")
+    k = params.k[j % params.joints_per_leg]
+    assert k != 1.0
+    tm = log["tau_m"].copy()
+    tm[:, j] *= k  # the torque at the joint, logged as the motor's
+    (w,) = _warnings(log, params, tau_m=tm)
+    assert w.startswith("run.csv: tau_m of right_knee_pitch is ") and f"gear ratio {k:g}): tau_m looks like a joint-side" in w
+
+
+def test_a_weaker_motor_is_no_unit_slip(log, params):
+    """A motor that gives 80 % of its command (a strength error, an attenuation) is a model error, not a unit."""
+    j = log.joint_names.index("left_knee_pitch")
+    tm = log["tau_m"].copy()
+    tm[:, j] *= 0.8
+    assert _warnings(log, params, tau_m=tm) == []
+
+
 def test_an_encoder_zero_offset_is_found_on_the_rigid_joints(log, params):
     (w,) = _warnings(log, params, m_pos=log["m_pos"] + 0.3)
     assert f"m_pos of 6 joints ({', '.join(HIPS)}) is offset from A^T q by 0.3 rad" in w

@@ -385,7 +385,7 @@ def test_csv_unknown_channel_and_missing_time(tmp_path):
 def test_csv_sidecar_problems(tmp_path):
     p = tmp_path / "run.csv"
     _write_csv(p, "time,x_a", ["0,1", "0.02,2"])
-    _read_raises(p, "metadata sidecar run.csv.meta.json not found")
+    _read_raises(p, "metadata sidecar run.csv.meta.json not found", "--column-map")
     side = Path(str(p) + ".meta.json")
     side.write_text("{\"robot\": ")
     with pytest.raises(LogError, match="metadata is not valid JSON"):

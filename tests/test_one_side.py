@@ -102,3 +102,19 @@ def test_motor_only_log_fits_like_the_full_log(params, log, tmp_path):
     for ch in ("tau_m", "tau_j"):
         a, b = full.fit(ch), one.fit(ch)
         assert b > 50.0 and abs(a - b) < 1.0, (ch, a, b)
+
+
+def test_position_controlled_log_without_tau_cmd_gets_a_hint(params, log, tmp_path):
+    with pytest.raises(LogError, match=r"needs the commanded motor torque 'tau_cmd'.*position targets \(q_target") as exc:
+        prepare(_without(log, "tau_cmd").with_channels({"q_target": log["q"]}), params)
+    assert "\n" not in str(exc.value) and "--backend newton" in str(exc.value)
+    p = write_log(_without(log, "tau_cmd"), tmp_path / "no_cmd.csv")
+    with pytest.raises(LogError, match="missing required channel 'tau_cmd'"):  # no targets: the plain message
+        read_replay_log(p)
+
+
+def test_a_derived_channels_error_names_where_it_came_from(params, log):
+    """Motor angles in degrees: the q computed from them fails the radian check, and the error says q was not logged."""
+    bad = _without(log, "q", "qd").with_channels({"m_pos": np.degrees(log["m_pos"])})
+    with pytest.raises(LogError, match=r"channel 'q' \(not logged: A\^-T m_pos\) .*degrees given instead of radians"):
+        prepare(bad, params)

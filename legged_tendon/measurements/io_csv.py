@@ -42,7 +42,9 @@ def read_meta_sidecar(path: Path) -> dict:
     """The metadata of a CSV/MCAP file from its ``<file>.meta.json`` sidecar."""
     side = sidecar_path(path)
     if not side.is_file():
-        raise LogError(f"{path}: metadata sidecar {side.name} not found (required next to the file)")
+        hint = ("; a CSV in the logger's own column names is read with a column map instead (workbench "
+                "--column-map FILE, docs/log_schema.md)" if path.suffix.lower() == ".csv" else "")
+        raise LogError(f"{path}: metadata sidecar {side.name} not found (required next to the file{hint})")
     try:
         text = side.read_bytes()
     except OSError as exc:

@@ -53,12 +53,11 @@ from legged_tendon.measurements.gaps import describe_gaps, gap_starts
 from legged_tendon.measurements.joint_order import to_robot_order
 from legged_tendon.sysid.log_checks import dead_channel, dead_columns, flipped_columns, unit_warnings
 from legged_tendon.sysid.metrics import robust_sigma
-from legged_tendon.sysid.one_side import complete_sides, require_one_side
+from legged_tendon.sysid.one_side import complete_sides, derived_origin, require_logged
 from legged_tendon.sysid.phases import phase_labels
 from legged_tendon.sysid.resolution import output_resolution
 
 REQUIRED = ("q", "qd", "m_pos", "tau_cmd")  # what the replay computes with (q / qd / m_pos filled when missing)
-LOGGED = ("tau_cmd",)  # what a log must hold, plus q or m_pos (sysid.one_side)
 SG_ORDER = 3  # polynomial order of the offline Savitzky-Golay state estimate
 VELOCITY = ("logged", "offline")
 
@@ -230,13 +229,15 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
     # repeats left out, encoder wraps unwrapped, spikes and NaN/inf samples interpolated (left out of the fit below)
     cleaned = clean_log(log, src)
     log, raw_log, dropped, repeats = cleaned.log, cleaned.unfilled, cleaned.dropped, cleaned.repeats
-    validate_log(log, required=list(LOGGED), source=src)
-    require_one_side(log, src)
+    require_logged(log, src)  # tau_cmd, and q or m_pos
     names = robot_joint_names(params)
     log, note = (to_robot_order(log, names, params.joints_per_leg, source=src) if names else (log, None))  # by name
     if log.num_joints % params.joints_per_leg == 0:  # else the error below names the misfit
         log, side_notes, derived = complete_sides(log, params.torque_map(), log.num_joints // params.joints_per_leg, src)
-        validate_log(log, required=list(REQUIRED), source=src)
+        try:
+            validate_log(log, required=list(REQUIRED), source=src)
+        except LogError as exc:  # a derived channel's problem is the logged one's: say where it came from
+            raise LogError(derived_origin(str(exc), derived)) from None
     else:
         side_notes, derived = (), frozenset()
     outs = [c for c in config.channels if c in ("tau_m", "tau_j") and c in log and not dead_channel(log, c)] + (

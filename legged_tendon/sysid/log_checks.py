@@ -31,6 +31,9 @@ def _span(items: list[tuple[int, float]]) -> str:
     return f"{lo:.3g}" if f"{lo:.3g}" == f"{hi:.3g}" else f"{lo:.3g} to {hi:.3g}"
 
 
+UNIT_FIT_R2 = 0.8  # share of a torque's variance the scaled prediction must explain before a factor is called a unit
+
+
 def unit_warnings(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray], src: str | None = None) -> list[str]:
     """One sentence per channel whose numbers do not fit SI units, the sign conventions or the robot's
     transmission (``src`` starts each: the file, else the log's source)."""
@@ -68,11 +71,20 @@ def unit_warnings(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray], 
                    "of N*m?")
     if "tau_m" in log:  # the applied torque follows the (clipped) command: a sign or unit slip shows as its slope
         slopes = _tau_m_slopes(log, params, raw)
-        flipped = [(j, v) for j, v in slopes if v < -0.5]
-        scaled = [(j, v) for j, v in slopes if v > 20.0 or 0.0 < v < 0.05]
+        flipped = [(j, v) for j, v, _ in slopes if v < -0.5]
+        scaled = [(j, v) for j, v, r2 in slopes if _unit_slip(v, r2)]
         if flipped:
             out.append(f"{src}: tau_m of {_joints(log, flipped)} is {_span(flipped)} x the commanded torque (about 1 "
                        f"expected): sign convention flipped for this motor? ({FLIP_FATE})")
+        kk = np.tile(params.k, L)
+        geared = [(j, v) for j, v in scaled if kk[j] != 1.0 and abs(v - kk[j]) < 0.15 * kk[j]]
+        # the gear ratio explains a factor only where joints of other ratios do not show it too (a unit's factor)
+        geared = [(j, v) for j, v in geared
+                  if not any(abs(u - v) < 0.15 * v for i, u in scaled if abs(kk[i] - kk[j]) > 0.15 * kk[j])]
+        scaled = [row for row in scaled if row not in geared]
+        for j, v in geared:
+            out.append(f"{src}: tau_m of {log.joint_names[j]} is {v:.3g} x the commanded torque (about 1 expected, gear "
+                       f"ratio {kk[j]:g}): tau_m looks like a joint-side torque?")
         if scaled:
             out.append(f"{src}: tau_m of {_joints(log, scaled)} is {_span(scaled)} x the commanded torque (about 1 "
                        "expected): another unit (mN*m, A of current) or scale than N*m?")
@@ -108,9 +120,17 @@ FLIP_FATE = ("left out of the fit; flip its sign in the logger, or with scale = 
              "docs/log_schema.md")
 
 
-def _tau_m_slopes(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray]) -> list[tuple[int, float]]:
-    """(column, slope of tau_m on the clipped command) for the motors whose two signals both vary; the slope is
-    taken on the samples whose command is inside 0.9 x the peak (the unclipped ones) when there are >= 20."""
+def _unit_slip(slope: float, r2: float) -> bool:
+    """tau_m's slope on the command is a unit or scale slip: a factor no physical effect gives (the current loop
+    tracks the command), or a milder one that scales the whole signal (a current in A through a torque constant
+    of 0.67-2 N*m/A: the scaled command explains tau_m)."""
+    return slope > 20.0 or 0.0 < slope < 0.05 or (r2 >= UNIT_FIT_R2 and (slope > 1.5 or 0.0 < slope < 0.5))
+
+
+def _tau_m_slopes(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray]) -> list[tuple[int, float, float]]:
+    """(column, slope of tau_m on the clipped command, R^2 of tau_m on that multiple) for the motors whose two
+    signals both vary; taken on the samples whose command is inside 0.9 x the peak (the unclipped ones) when
+    there are >= 20."""
     peak = np.tile(params.peak_torque, log.num_joints // params.joints_per_leg)
     cmd = np.clip(raw["tau_cmd"], -peak, peak)
     tm = log["tau_m"]
@@ -120,7 +140,8 @@ def _tau_m_slopes(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray]) 
         rows = inside if inside.sum() >= 20 else np.ones(len(inside), dtype=bool)
         x, y = cmd[rows, j] - cmd[rows, j].mean(), tm[rows, j] - tm[rows, j].mean()
         if np.std(x) > 1e-3 and np.std(y) > 1e-3:
-            out.append((j, float(x @ y / (x @ x))))
+            slope = float(x @ y / (x @ x))
+            out.append((j, slope, 1.0 - float(np.sum((y - slope * x) ** 2)) / float(y @ y)))
     return out
 
 
@@ -135,14 +156,13 @@ def _tau_j_pred(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray]) ->
     tm = cmd
     if "tau_m" in log:
         tm = log["tau_m"].copy()
-        for j, v in _tau_m_slopes(log, params, raw):
-            if v < -0.5:
+        for j, v, r2 in _tau_m_slopes(log, params, raw):
+            if v < -0.5 or _unit_slip(v, r2):  # its own warning: tau_j is judged against the command there
                 tm[:, j] = cmd[:, j]
     pred = np.einsum("ij,tlj->tli", params.torque_map(), tm.reshape(-1, L, M)).reshape(tm.shape)
     return pred, {j // M for j in range(log.num_joints) if np.ptp(tm[:, j]) == 0.0}
 
 
-UNIT_FIT_R2 = 0.8  # share of tau_j's variance the scaled prediction must explain before a factor is called a unit
 
 
 def _tau_j_ratios(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray]) -> list[tuple[int, float, float]]:

@@ -1,4 +1,7 @@
-"""Logs that measure only one side of the transmission: joint encoders only, or motor encoders only.
+"""What the actuator replay needs of a log, and logs that measure only one side of the transmission.
+
+A log must hold the commanded motor torque ``tau_cmd`` (the replay's input) and the joint angles ``q`` or the motor
+angles ``m_pos`` (:func:`require_logged`; a measured torque is checked by ``sysid.data.prepare``).
 
 The actuator-domain replay needs the joint state (q, qd: the inputs of the chain and of the effects) and the
 motor angles (m_pos: the controller's clip bound and the encoder-error channel enc_err = m_pos - A^T q).
@@ -21,9 +24,22 @@ from __future__ import annotations
 import numpy as np
 
 from legged_tendon.kernels.transmission_ref import joint_to_motor_pos, motor_to_joint_pos
-from legged_tendon.measurements import Log, LogError
+from legged_tendon.measurements import Log, LogError, validate_log
 
+LOGGED = ("tau_cmd",)  # what a log must hold, besides q or m_pos
 SIDES = ("q", "m_pos")
+TARGETS = ("q_target", "m_target")
+
+
+def require_logged(log: Log, src: str) -> None:
+    """Raise LogError (one line) when the log lacks tau_cmd, or both q and m_pos; validate the schema."""
+    if "tau_cmd" not in log and any(c in log for c in TARGETS):
+        raise LogError(f"{src}: the actuator replay needs the commanded motor torque 'tau_cmd' (before the "
+                       f"controller's clip); the log has position targets ({', '.join(c for c in TARGETS if c in log)}) "
+                       "only: log the torque the position loop commands, or replay the whole robot in P mode "
+                       "(compare --backend newton)")
+    validate_log(log, required=list(LOGGED), source=src)
+    require_one_side(log, src)
 
 
 def require_one_side(log: Log, src: str) -> None:
@@ -72,3 +88,13 @@ def complete_sides(log: Log, A: np.ndarray, num_legs: int, src: str) -> tuple[Lo
     if not fill:
         return log, (), frozenset()
     return log.with_channels(fill), tuple(notes), frozenset(fill)
+
+
+ORIGIN = {"q": "A^-T m_pos", "qd": "from the motor velocities or dq/dt", "m_pos": "A^T q"}
+
+
+def derived_origin(message: str, derived: frozenset[str]) -> str:
+    """A validation message about a filled channel, with where its values came from (the log does not hold it)."""
+    for name in sorted(derived):
+        message = message.replace(f"channel '{name}'", f"channel '{name}' (not logged: {ORIGIN[name]})", 1)
+    return message

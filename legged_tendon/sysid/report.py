@@ -21,7 +21,7 @@ import numpy as np
 from legged_tendon.actuator.spec import effects_from_params
 from legged_tendon.assets.actuator_params import ActuatorParams, load_actuator_params
 from legged_tendon.assets.robot_params import robot_dir
-from legged_tendon.measurements import Log, LogError, LogWarning, read_log, validate_log
+from legged_tendon.measurements import Log, LogError, LogWarning, read_log
 from legged_tendon.measurements._files import check_input, read_map_file
 from legged_tendon.measurements.clean import clean_log
 from legged_tendon.measurements.column_map import ColumnMap, load_column_map, read_mapped_csv
@@ -29,10 +29,10 @@ from legged_tendon.measurements.concat import concat_logs
 from legged_tendon.measurements.validate import drop_unknown_channels
 from legged_tendon.sysid import plots
 from legged_tendon.sysid.compare import CompareResult
-from legged_tendon.sysid.data import LOGGED, ReplayConfig
+from legged_tendon.sysid.data import ReplayConfig
 from legged_tendon.sysid.diagnose import NOT_SIGNIFICANT, Diagnosis, candidate_cells
 from legged_tendon.sysid.export import dr_ranges, export_params, report_id, write_dr_ranges
-from legged_tendon.sysid.one_side import require_one_side
+from legged_tendon.sysid.one_side import require_logged
 from legged_tendon.sysid.replay import ActuatorBackend
 from legged_tendon.sysid.workflow import LoopResult, run_loop, trusted_instances
 from legged_tendon.utils.provenance import provenance
@@ -146,8 +146,7 @@ def _read_one(path: str | Path, topic_map: str | Path | None, start: float | Non
     log = select_window(log, start, end, str(path))
     # NaN/inf samples (dropouts), repeated samples (a logger that wrote one twice), spikes and wrapped
     # encoders are allowed: the replay makes them good and leaves them out (measurements.clean, sysid.data.prepare)
-    validate_log(clean_log(log, str(path)).log, required=list(LOGGED), source=str(path))
-    require_one_side(log, str(path))
+    require_logged(clean_log(log, str(path)).log, str(path))
     return log
 
 
