@@ -56,6 +56,7 @@ from legged_tendon.sysid.metrics import robust_sigma
 from legged_tendon.sysid.one_side import complete_sides, derived_origin, require_logged
 from legged_tendon.sysid.phases import phase_labels
 from legged_tendon.sysid.resolution import output_resolution
+from legged_tendon.sysid.velocity_checks import velocity_warnings
 
 REQUIRED = ("q", "qd", "m_pos", "tau_cmd")  # what the replay computes with (q / qd / m_pos filled when missing)
 SG_ORDER = 3  # polynomial order of the offline Savitzky-Golay state estimate
@@ -267,7 +268,7 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
         config = replace(config, velocity="offline")
     warnings = ([note] if note else []) + list(side_notes) + list(cleaned.notes) + ([f"{src}: {repeats} repeated sample(s) (the time and every value of the "
                                             "sample before) left out"] if repeats else [])
-    warnings += unit_warnings(log, params, raw, src)
+    warnings += unit_warnings(log, params, raw, src) + velocity_warnings(log, src, derived)
     if "tau_j" not in log:
         warnings.append(f"{src}: no joint-torque channel (tau_j): a torque lost on the joint side (joint friction, "
                         "a dead zone, a torque periodic in the joint angle) does not change the motor torque tau_m "
