@@ -38,7 +38,8 @@ def test_slope_of_a_scaled_sine_is_its_scale():
 
 
 def test_a_gap_does_not_count_as_a_velocity(params):
-    """Rows cut out of the log: the difference across the hole is left out, so the slope stays 1."""
+    """Rows cut out of the log: the difference across the hole is divided by its own time step, so the slope
+    stays 1."""
     t = np.arange(2000) / 500.0
     q = np.sin(2 * np.pi * t)[:, None]
     qd = 2 * np.pi * np.cos(2 * np.pi * t)[:, None]

@@ -28,17 +28,13 @@ def velocity_slopes(time: np.ndarray, angle: np.ndarray, vel: np.ndarray) -> lis
         angle: (T, D) rad.
         vel: (T, D) as logged (rad/s expected).
 
-    The difference is taken only where both neighbours are one sample period away (no gap inside it).
+    The central difference divides by the samples' own time step, so a gap widens it (a few wrong samples in a
+    least-squares slope) but does not scale it.
     """
-    T = len(time)
-    if T < 5:
+    if len(time) < 5:
         return []
-    dt = np.diff(time)
-    step = np.median(dt)
-    ok = np.zeros(T, dtype=bool)
-    ok[1:-1] = (dt[:-1] < 1.5 * step) & (dt[1:] < 1.5 * step)
-    ddt = (angle[2:] - angle[:-2]) / (time[2:] - time[:-2])[:, None]
-    x_all, y_all = ddt[ok[1:-1]], vel[1:-1][ok[1:-1]]
+    x_all = (angle[2:] - angle[:-2]) / (time[2:] - time[:-2])[:, None]
+    y_all = vel[1:-1]
     out = []
     for j in range(angle.shape[1]):
         x, y = x_all[:, j], y_all[:, j]
