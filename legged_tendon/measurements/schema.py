@@ -121,6 +121,7 @@ OPTIONAL_META_TYPES: dict[str, type | tuple[type, ...]] = {
     "env_index": int,
     "notes": str,
     "hidden_effect": dict,
+    "controller": dict,
 }
 
 

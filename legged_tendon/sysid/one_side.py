@@ -1,7 +1,8 @@
 """What the actuator replay needs of a log, and logs that measure only one side of the transmission.
 
-A log must hold the commanded motor torque ``tau_cmd`` (the replay's input) and the joint angles ``q`` or the motor
-angles ``m_pos`` (:func:`require_logged`; a measured torque is checked by ``sysid.data.prepare``).
+A log must hold the commanded motor torque ``tau_cmd`` (the replay's input; or the targets and PD gains of a
+position-controlled driver, ``sysid.pd_command``) and the joint angles ``q`` or the motor angles ``m_pos``
+(:func:`require_logged`; a measured torque is checked by ``sysid.data.prepare``).
 
 The actuator-domain replay needs the joint state (q, qd: the inputs of the chain and of the effects) and the
 motor angles (m_pos: the controller's clip bound and the encoder-error channel enc_err = m_pos - A^T q).
@@ -25,6 +26,7 @@ import numpy as np
 
 from legged_tendon.kernels.transmission_ref import joint_to_motor_pos, motor_to_joint_pos
 from legged_tendon.measurements import Log, LogError, validate_log
+from legged_tendon.sysid.pd_command import pd_spec
 
 LOGGED = ("tau_cmd",)  # what a log must hold, besides q or m_pos
 SIDES = ("q", "m_pos")
@@ -32,13 +34,16 @@ TARGETS = ("q_target", "m_target")
 
 
 def require_logged(log: Log, src: str) -> None:
-    """Raise LogError (one line) when the log lacks tau_cmd, or both q and m_pos; validate the schema."""
-    if "tau_cmd" not in log and any(c in log for c in TARGETS):
+    """Raise LogError (one line) when the log lacks tau_cmd (and names no PD controller to compute it from,
+    ``sysid.pd_command``), or both q and m_pos; validate the schema."""
+    pd = pd_spec(log, src)
+    if pd is None and "tau_cmd" not in log and any(c in log for c in TARGETS):
         raise LogError(f"{src}: the actuator replay needs the commanded motor torque 'tau_cmd' (before the "
                        f"controller's clip); the log has position targets ({', '.join(c for c in TARGETS if c in log)}) "
-                       "only: log the torque the position loop commands, or replay the whole robot in P mode "
+                       "only: log the torque the position loop commands, give the driver's PD gains in the metadata "
+                       "(controller = {space, kp, kd}, docs/log_schema.md), or replay the whole robot in P mode "
                        "(compare --backend newton)")
-    validate_log(log, required=list(LOGGED), source=src)
+    validate_log(log, required=list(LOGGED) if pd is None else [], source=src)
     require_one_side(log, src)
 
 
