@@ -42,7 +42,7 @@ def test_torque_in_another_unit_is_one_line_for_all_joints(log, params):
     assert "tau_m of every joint is" in w and "another unit" in w
 
 
-@pytest.mark.parametrize("kt", [0.1, 0.5, 3.0])
+@pytest.mark.parametrize("kt", [0.1, 0.5])
 def test_a_current_in_amps_is_named(log, params, kt):
     """tau_m logged as the motor current in A: tau_m / k_t, a factor of 1/k_t on every motor."""
     (w,) = _warnings(log, params, tau_m=log["tau_m"] / kt)
@@ -59,11 +59,13 @@ def test_a_joint_side_motor_torque_names_the_gear_ratio(log, params):
     assert w.startswith("run.csv: tau_m of right_knee_pitch is ") and f"gear ratio {k:g}): tau_m looks like a joint-side" in w
 
 
-def test_a_weaker_motor_is_no_unit_slip(log, params):
-    """A motor that gives 80 % of its command (a strength error, an attenuation) is a model error, not a unit."""
+@pytest.mark.parametrize("factor", [0.8, 0.4])
+def test_a_weaker_motor_is_no_unit_slip(log, params, factor):
+    """A motor that gives less than its command (a strength error, an attenuation, a current saturation) is a
+    model error, not a unit."""
     j = log.joint_names.index("left_knee_pitch")
     tm = log["tau_m"].copy()
-    tm[:, j] *= 0.8
+    tm[:, j] *= factor
     assert _warnings(log, params, tau_m=tm) == []
 
 

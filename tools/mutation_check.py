@@ -461,7 +461,7 @@ MUTATIONS: list[Mutation] = [
       "flipped = [(j, v) for j, v, _ in slopes if v < -0.5]", "flipped = [(j, v) for j, v, _ in slopes if v < -5.0]",
       "tests/test_log_warnings.py::test_a_flipped_torque_sign_is_named"),
     m("current_in_amps_not_warned", "workbench", "legged_tendon/sysid/log_checks.py",
-      "(r2 >= UNIT_FIT_R2 and (slope > 1.5 or 0.0 < slope < 0.5))", "False",
+      "(r2 >= UNIT_FIT_R2 and slope > 1.5)", "False",
       "tests/test_log_warnings.py::test_a_current_in_amps_is_named"),
     m("unmodelled_joint_columns_not_left_out", "workbench", "legged_tendon/measurements/joint_order.py",
       "if strict or not _whole_legs([names[k] for k in kept], index, joints_per_leg):", "if True:",

@@ -122,9 +122,10 @@ FLIP_FATE = ("left out of the fit; flip its sign in the logger, or with scale = 
 
 def _unit_slip(slope: float, r2: float) -> bool:
     """tau_m's slope on the command is a unit or scale slip: a factor no physical effect gives (the current loop
-    tracks the command), or a milder one that scales the whole signal (a current in A through a torque constant
-    of 0.67-2 N*m/A: the scaled command explains tau_m)."""
-    return slope > 20.0 or 0.0 < slope < 0.05 or (r2 >= UNIT_FIT_R2 and (slope > 1.5 or 0.0 < slope < 0.5))
+    tracks the command), or a milder gain that scales the whole signal (a current in A through a torque constant
+    below 0.67 N*m/A: the scaled command explains tau_m). A mild factor below 1 is left alone: a current
+    saturation or a derating gives one too."""
+    return slope > 20.0 or 0.0 < slope < 0.05 or (r2 >= UNIT_FIT_R2 and slope > 1.5)
 
 
 def _tau_m_slopes(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray]) -> list[tuple[int, float, float]]:
