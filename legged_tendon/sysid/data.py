@@ -54,7 +54,7 @@ from legged_tendon.measurements.joint_order import to_robot_order
 from legged_tendon.sysid.log_checks import dead_channel, dead_columns, flipped_columns, unit_warnings
 from legged_tendon.sysid.metrics import robust_sigma
 from legged_tendon.sysid.one_side import complete_sides, derived_origin, require_logged
-from legged_tendon.sysid.pd_command import attach_gains, pd_command, pd_spec
+from legged_tendon.sysid.pd_command import attach_gains, pd_command
 from legged_tendon.sysid.phases import phase_labels
 from legged_tendon.sysid.resolution import output_resolution
 from legged_tendon.sysid.velocity_checks import velocity_warnings
@@ -231,16 +231,15 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
     # repeats left out, encoder wraps unwrapped, spikes and NaN/inf samples interpolated (left out of the fit below)
     cleaned = clean_log(log, src)
     log, raw_log, dropped, repeats = cleaned.log, cleaned.unfilled, cleaned.dropped, cleaned.repeats
-    require_logged(log, src)  # tau_cmd (or a PD controller's targets and gains), and q or m_pos
-    pd = pd_spec(log, src)
+    pd = require_logged(log, src)  # tau_cmd (or a PD controller's targets and gains), and q or m_pos
     log = attach_gains(log, pd) if pd is not None else log  # gains as columns: they follow the reordering
     names = robot_joint_names(params)
     log, note = (to_robot_order(log, names, params.joints_per_leg, source=src) if names else (log, None))  # by name
     if log.num_joints % params.joints_per_leg == 0:  # else the error below names the misfit
-        L = log.num_joints // params.joints_per_leg
-        log, side_notes, derived = complete_sides(log, params.torque_map(), L, src)
+        A, L = params.torque_map(), log.num_joints // params.joints_per_leg
+        log, side_notes, derived = complete_sides(log, A, L, src)
         if pd is not None:
-            log, pd_note = pd_command(log, pd, params.torque_map(), L, src)
+            log, pd_note = pd_command(log, pd, A, L, src)
             side_notes += (pd_note,)
         try:
             validate_log(log, required=list(REQUIRED), source=src)
@@ -263,8 +262,6 @@ def prepare(log: Log, params: ActuatorParams, config: ReplayConfig = ReplayConfi
     dt = 1.0 / log.rate_hz
     n = round(_sensor_delay(log, config) / dt)
     elastic = _elastic(log, config)
-    L = D // M
-    A = params.torque_map()
     raw = {k: log[k] for k in ("q", "qd", "m_pos", "tau_cmd")}
     view = CTRL_Q in log and CTRL_QD in log  # a simulated rollout: the controller's own view is in the log
     if view:

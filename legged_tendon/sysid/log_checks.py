@@ -18,14 +18,14 @@ from legged_tendon.kernels.transmission_ref import joint_to_motor_pos
 DEG = 180.0 / np.pi
 
 
-def _joints(log: Log, items: list[tuple[int, float]]) -> str:
+def joints_phrase(log: Log, items: list[tuple[int, float]]) -> str:
     names = [log.joint_names[j] for j, _ in items]
     if len(names) == log.num_joints > 1:
         return "every joint"
     return names[0] if len(names) == 1 else f"{len(names)} joints ({', '.join(names)})"
 
 
-def _span(items: list[tuple[int, float]]) -> str:
+def span_phrase(items: list[tuple[int, float]]) -> str:
     v = [x for _, x in items]
     lo, hi = min(v), max(v)
     return f"{lo:.3g}" if f"{lo:.3g}" == f"{hi:.3g}" else f"{lo:.3g} to {hi:.3g}"
@@ -58,6 +58,7 @@ def unit_warnings(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray], 
                 out.append(f"{src}: m_pos of {log.joint_names[j]} is {slope:.3g} x A^T q (1 expected): another gear "
                            "ratio or coupling than the parameter file's, or a motor-side encoder offset drift?")
     peak_all = np.tile(params.peak_torque, L)
+    k = np.tile(params.k, L)  # gear ratio per column
     far: dict[str, list[tuple[int, float]]] = {}
     for name in ("tau_cmd", "tau_m"):  # a torque far beyond what the motors can give: another unit
         arr = raw.get(name, log.channels.get(name))
@@ -66,7 +67,7 @@ def unit_warnings(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray], 
             far[name] = [(j, f) for j, f in ratio if f > 10.0]
     if far.get("tau_cmd"):  # (tau_m alone in another unit: its slope against the command says so below)
         also = " (tau_m too)" if far.get("tau_m") else ""
-        out.append(f"{src}: tau_cmd{also} of {_joints(log, far['tau_cmd'])} reaches {_span(far['tau_cmd'])} x the "
+        out.append(f"{src}: tau_cmd{also} of {joints_phrase(log, far['tau_cmd'])} reaches {span_phrase(far['tau_cmd'])} x the "
                    "motor's peak torque (99th percentile of |value|): logged in mN*m (or A, or raw counts) instead "
                    "of N*m?")
     if "tau_m" in log:  # the applied torque follows the (clipped) command: a sign or unit slip shows as its slope
@@ -74,19 +75,18 @@ def unit_warnings(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray], 
         flipped = [(j, v) for j, v, _ in slopes if v < -0.5]
         scaled = [(j, v) for j, v, r2 in slopes if _unit_slip(v, r2)]
         if flipped:
-            out.append(f"{src}: tau_m of {_joints(log, flipped)} is {_span(flipped)} x the commanded torque (about 1 "
+            out.append(f"{src}: tau_m of {joints_phrase(log, flipped)} is {span_phrase(flipped)} x the commanded torque (about 1 "
                        f"expected): sign convention flipped for this motor? ({FLIP_FATE})")
-        kk = np.tile(params.k, L)
-        geared = [(j, v) for j, v in scaled if kk[j] != 1.0 and abs(v - kk[j]) < 0.15 * kk[j]]
+        geared = [(j, v) for j, v in scaled if k[j] != 1.0 and abs(v - k[j]) < 0.15 * k[j]]
         # the gear ratio explains a factor only where joints of other ratios do not show it too (a unit's factor)
         geared = [(j, v) for j, v in geared
-                  if not any(abs(u - v) < 0.15 * v for i, u in scaled if abs(kk[i] - kk[j]) > 0.15 * kk[j])]
+                  if not any(abs(u - v) < 0.15 * v for i, u in scaled if abs(k[i] - k[j]) > 0.15 * k[j])]
         scaled = [row for row in scaled if row not in geared]
         for j, v in geared:
             out.append(f"{src}: tau_m of {log.joint_names[j]} is {v:.3g} x the commanded torque (about 1 expected, gear "
-                       f"ratio {kk[j]:g}): tau_m looks like a joint-side torque?")
+                       f"ratio {k[j]:g}): tau_m looks like a joint-side torque?")
         if scaled:
-            out.append(f"{src}: tau_m of {_joints(log, scaled)} is {_span(scaled)} x the commanded torque (about 1 "
+            out.append(f"{src}: tau_m of {joints_phrase(log, scaled)} is {span_phrase(scaled)} x the commanded torque (about 1 "
                        "expected): another unit (mN*m, A of current) or scale than N*m?")
     # a constant offset between the motor encoders and A^T q: checked on the rigid columns (no tendon stretch
     # in their reading), where anything beyond the encoders' noise is a zero that was never calibrated
@@ -94,12 +94,11 @@ def unit_warnings(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray], 
     offset = np.median(m - rigid, axis=0)
     off = [(int(j), float(offset[j])) for j in rigid_cols if abs(offset[j]) > 0.05]
     if off:
-        out.append(f"{src}: m_pos of {_joints(log, off)} is offset from A^T q by {_span(off)} rad (median, on joints "
+        out.append(f"{src}: m_pos of {joints_phrase(log, off)} is offset from A^T q by {span_phrase(off)} rad (median, on joints "
                    "without tendon stretch): motor-encoder zero not calibrated against the joint encoders? (the "
                    "encoder_offset effect fits it)")
     if "tau_j" in log:  # the joint torque follows A tau_m (or the clipped command A tau_cmd without tau_m)
         ratios = _tau_j_ratios(log, params, raw)
-        k = np.tile(params.k, L)
         for j, ratio, r2 in ratios if "tau_m" in log else ():
             for fac, what in ((1.0 / k[j], "tau_j looks like a motor-side torque"),
                               (k[j], "tau_m looks like a joint-side torque")):
@@ -111,7 +110,7 @@ def unit_warnings(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray], 
         flipped = [(j, v) for j, v, _ in ratios if v < -0.5]
         if flipped:
             against = "A tau_m" if "tau_m" in log else "A tau_cmd"
-            out.append(f"{src}: tau_j of {_joints(log, flipped)} is {_span(flipped)} x ({against}) (about 1 expected): "
+            out.append(f"{src}: tau_j of {joints_phrase(log, flipped)} is {span_phrase(flipped)} x ({against}) (about 1 expected): "
                        f"the joint-torque sensor's sign convention flipped? ({FLIP_FATE})")
     return out + dead_channel_warnings(log, src)
 
@@ -164,8 +163,6 @@ def _tau_j_pred(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray]) ->
     return pred, {j // M for j in range(log.num_joints) if np.ptp(tm[:, j]) == 0.0}
 
 
-
-
 def _tau_j_ratios(log: Log, params: ActuatorParams, raw: dict[str, np.ndarray]) -> list[tuple[int, float, float]]:
     """(column, least-squares factor of tau_j on its prediction (_tau_j_pred), R^2 of tau_j on that multiple) for the
     joints whose two signals both vary and whose leg has no dead motor column (no ratio to judge there)."""
@@ -210,10 +207,10 @@ def dead_channel_warnings(log: Log, src: str) -> list[str]:
         if not dead:
             continue
         unit = CHANNELS[name].unit
-        which = _joints(log, dead)
+        which = joints_phrase(log, dead)
         fate = {"tau_m": "left out of the fit", "tau_j": "left out of the fit",
                 "m_pos": "its encoder error left out of the fit"}.get(name, "the replay takes it as logged")
-        out.append(f"{src}: {name} of {which} holds one value ({_span(dead)} {unit}) for the whole log: a dead sensor "
+        out.append(f"{src}: {name} of {which} holds one value ({span_phrase(dead)} {unit}) for the whole log: a dead sensor "
                    f"or a channel that was never filled? ({fate})")
     return out
 

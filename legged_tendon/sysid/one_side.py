@@ -22,6 +22,9 @@ taken from the motor encoders of compliant tendons is off by the stretch (the jo
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 import numpy as np
 
 from legged_tendon.kernels.transmission_ref import joint_to_motor_pos, motor_to_joint_pos
@@ -33,9 +36,10 @@ SIDES = ("q", "m_pos")
 TARGETS = ("q_target", "m_target")
 
 
-def require_logged(log: Log, src: str) -> None:
+def require_logged(log: Log, src: str) -> Mapping[str, Any] | None:
     """Raise LogError (one line) when the log lacks tau_cmd (and names no PD controller to compute it from,
-    ``sysid.pd_command``), or both q and m_pos; validate the schema."""
+    ``sysid.pd_command``), or both q and m_pos; validate the schema. Returns the checked PD controller that
+    tau_cmd is to be computed from (``pd_command.pd_spec``), or None."""
     pd = pd_spec(log, src)
     if pd is None and "tau_cmd" not in log and any(c in log for c in TARGETS):
         raise LogError(f"{src}: the actuator replay needs the commanded motor torque 'tau_cmd' (before the "
@@ -45,6 +49,7 @@ def require_logged(log: Log, src: str) -> None:
                        "(compare --backend newton)")
     validate_log(log, required=list(LOGGED) if pd is None else [], source=src)
     require_one_side(log, src)
+    return pd
 
 
 def require_one_side(log: Log, src: str) -> None:

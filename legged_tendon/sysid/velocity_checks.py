@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 
 from legged_tendon.measurements import Log
+from legged_tendon.sysid.log_checks import DEG, joints_phrase, span_phrase
 
-DEG = 180.0 / np.pi
 RPM = 60.0 / (2.0 * np.pi)
 FIT_R2 = 0.8  # share of the velocity's variance the scaled difference must explain before a factor is a unit
 UNIT_R2 = 0.5  # the same for a factor of a named unit (deg/s, rpm): a motor velocity with tendon stretch in it
@@ -72,10 +72,7 @@ def velocity_warnings(log: Log, src: str, skip: frozenset[str] = frozenset()) ->
             if what:
                 found.setdefault(what, []).append((j, slope))
         for what, items in found.items():
-            names = [log.joint_names[j] for j, _ in items]
-            who = "every joint" if len(names) == log.num_joints > 1 else ", ".join(names)
-            lo, hi = min(v for _, v in items), max(v for _, v in items)
-            span = f"{lo:.3g}" if f"{lo:.3g}" == f"{hi:.3g}" else f"{lo:.3g} to {hi:.3g}"
             why = " (the controller's bound is recomputed from the logged qd)" if vel == "qd" else ""
-            out.append(f"{src}: {vel} of {who} is {span} x d{ang}/dt (about 1 expected): {what}{why}")
+            out.append(f"{src}: {vel} of {joints_phrase(log, items)} is {span_phrase(items)} x d{ang}/dt (about 1 "
+                       f"expected): {what}{why}")
     return out
